@@ -1,0 +1,1 @@
+"""planners of spcoae-torch."""

@@ -1,0 +1,43 @@
+"""The ``spcoae`` console command: ``spcoae --help`` lists the subcommands."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+from collections.abc import Sequence
+
+from spcoae_torch import __version__
+from spcoae_torch.commands import COMMAND_MODULES
+from spcoae_torch.errors import UserError
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The top-level parser with every registered subcommand."""
+    parser = argparse.ArgumentParser(
+        prog="spcoae",
+        description="SpCoAE: a robot learns the places of a home and their names by exploring.",
+    )
+    parser.add_argument("--version", action="version", version=f"spcoae-torch {__version__}")
+    subparsers = parser.add_subparsers(title="commands", metavar="COMMAND")
+    for module_name in COMMAND_MODULES:
+        importlib.import_module(module_name).register(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the command line; a :class:`UserError` is printed without a traceback (exit 2)."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "func"):
+        parser.print_help()
+        return 0
+    try:
+        return int(args.func(args) or 0)
+    except UserError as error:
+        print(f"spcoae: error: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
