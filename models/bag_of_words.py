@@ -1,0 +1,221 @@
+"""``BagOfWords``: the words of an utterance as a bag of words on the concept ``C``.
+
+Paper, Eq. (S_n) and Appendix A.3: with ``t_lg`` the count of word ``g`` in concept ``l`` and
+``G`` the number of word types known so far, the paper's predictive of a bag ``S`` is
+
+    p(S | l) = Π_g ((t_lg + β) / Σ_g' (t_lg' + β)) ** S_g                   (``"paper"``)
+
+which plugs the posterior mean in for every word of the bag. The exact Dirichlet-multinomial
+(Pólya) predictive of the word sequence is the ratio of Dirichlet-multinomial evidences
+
+    p(S | l) = B(t_l + β + S) / B(t_l + β)                                   (``"polya"``)
+
+with ``B`` the multivariate beta function. Both agree for a single word. The vocabulary grows
+online as new words arrive unless a fixed one is given; an empty bag is a valid observation
+(``p = 1``). Statistics per particle and slot: ``counts [R, L, G]``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any, Literal
+
+import torch
+from torch import Tensor
+
+from models.base import Attachment, Component, Stats, one_hot_slots
+
+Predictive = Literal["paper", "polya"]
+
+
+class BagOfWords(Component):
+    """Bags of words with a symmetric Dirichlet(β) prior per slot.
+
+    Args:
+        beta: Dirichlet concentration per word type (> 0).
+        vocabulary: a fixed vocabulary; ``None`` (default) lets it grow with the data.
+        predictive: ``"paper"`` (Appendix A.3, default) or ``"polya"`` (exact).
+        pseudo_length: words per pseudo-utterance drawn by :meth:`sample`: an int (1 in the
+            paper's Experiment I) or ``"observed"`` (a length drawn from the utterances seen so
+            far, Experiment II).
+    """
+
+    event_dim = 1
+
+    def __init__(
+        self,
+        beta: float = 0.01,
+        *,
+        vocabulary: Iterable[str] | None = None,
+        predictive: Predictive = "paper",
+        pseudo_length: int | Literal["observed"] = 1,
+        name: str = "words",
+        attach: Attachment = "C",
+    ) -> None:
+        super().__init__(name, attach)
+        if not beta > 0:
+            raise ValueError(f"{name}: beta must be > 0, got {beta}")
+        if predictive not in ("paper", "polya"):
+            raise ValueError(f"{name}: predictive must be 'paper' or 'polya', got {predictive!r}")
+        if pseudo_length != "observed" and not (
+            isinstance(pseudo_length, int) and pseudo_length >= 1
+        ):
+            raise ValueError(f"{name}: pseudo_length must be an int >= 1 or 'observed'")
+        self.beta = float(beta)
+        self.predictive = predictive
+        self.pseudo_length = pseudo_length
+        self.fixed = vocabulary is not None
+        self.words: list[str] = []
+        self.index: dict[str, int] = {}
+        self.lengths: list[int] = []
+        for word in vocabulary or []:
+            self._add(word)
+
+    @property
+    def vocabulary_size(self) -> int:
+        """``G``: the number of word types known now."""
+        return len(self.words)
+
+    def _add(self, word: str) -> int:
+        if word not in self.index:
+            self.index[word] = len(self.words)
+            self.words.append(word)
+        return self.index[word]
+
+    # -- observations -------------------------------------------------------------------------
+    def _as_counts(self, value: Any) -> dict[str, int]:
+        if isinstance(value, str):
+            raise ValueError(
+                f"{self.name}: expected a list of words, got the string {value!r} "
+                "(pass [word] or a sentence through a preprocessing pipeline)"
+            )
+        if isinstance(value, Mapping):
+            items = list(value.items())
+        elif isinstance(value, Sequence | tuple):
+            items = [(word, 1) for word in value]
+        else:
+            raise ValueError(f"{self.name}: expected a list of words, got {value!r}")
+        counts: dict[str, int] = {}
+        for word, count in items:
+            if not isinstance(word, str) or not word:
+                raise ValueError(f"{self.name}: every word must be a non-empty str, got {word!r}")
+            if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+                raise ValueError(
+                    f"{self.name}: the count of {word!r} must be an int >= 0, got {count!r}"
+                )
+            counts[word] = counts.get(word, 0) + count
+        return counts
+
+    def validate(self, value: Any) -> None:
+        counts = self._as_counts(value)
+        if self.fixed:
+            unknown = [word for word in counts if word not in self.index]
+            if unknown:
+                raise ValueError(f"{self.name}: words outside the fixed vocabulary: {unknown}")
+
+    def encode(self, value: Any, *, device: torch.device, dtype: torch.dtype) -> Tensor:
+        counts = self._as_counts(value)
+        indices = [self._add(word) for word in counts]
+        x = torch.zeros(self.vocabulary_size, device=device, dtype=dtype)
+        if indices:
+            x[torch.tensor(indices, device=device)] = torch.tensor(
+                list(counts.values()), device=device, dtype=dtype
+            )
+        return x
+
+    def observed(self, x: Tensor) -> None:
+        self.lengths.append(int(x.sum().item()))
+
+    def decode(self, x: Tensor) -> dict[str, int]:
+        """An encoded bag ``[G]`` back to ``{word: count}``."""
+        return {self.words[g]: int(c) for g, c in enumerate(x.tolist()) if c}
+
+    # -- statistics ---------------------------------------------------------------------------
+    def _pad(self, t: Tensor) -> Tensor:
+        """Pad the last dim of ``t`` with zeros up to the current vocabulary size ``G``."""
+        missing = self.vocabulary_size - t.shape[-1]
+        return torch.nn.functional.pad(t, (0, missing)) if missing > 0 else t
+
+    def init_stats(
+        self, num_particles: int, num_slots: int, *, device: torch.device, dtype: torch.dtype
+    ) -> Stats:
+        shape = (num_particles, num_slots, self.vocabulary_size)
+        return {"counts": torch.zeros(shape, device=device, dtype=dtype)}
+
+    def log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
+        counts, x = self._pad(stats["counts"]), self._pad(x)
+        G = self.vocabulary_size
+        total = counts.sum(-1)  # [R, L]
+        words = x.sum(-1)  # [*B, R|1]
+        if self.predictive == "paper":
+            log_phi = torch.log(counts + self.beta)  # [R, L, G]
+            if x.shape[-2] == 1:
+                dot = torch.einsum("...g,rlg->...rl", x.squeeze(-2), log_phi)
+            else:
+                dot = torch.einsum("...rg,rlg->...rl", x, log_phi)
+            return dot - words.unsqueeze(-1) * torch.log(total + G * self.beta)
+        a = counts + self.beta
+        xl = x.unsqueeze(-2)  # [*B, R|1, 1, G]
+        numerator = (torch.lgamma(a + xl) - torch.lgamma(a)).sum(-1)
+        denominator = torch.lgamma(total + G * self.beta + words.unsqueeze(-1)) - torch.lgamma(
+            total + G * self.beta
+        )
+        return numerator - denominator
+
+    def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
+        counts, x = self._pad(stats["counts"]), self._pad(x)
+        onehot = one_hot_slots(slot, counts.shape[-2], counts.dtype)  # [*B, R, L]
+        return {"counts": counts + onehot.unsqueeze(-1) * x.unsqueeze(-2)}
+
+    def posterior_mean(self, stats: Stats) -> dict[str, Tensor]:
+        """``W [.., L, G]``: (t_lg + β) / (t_l + G β) (Appendix A.4)."""
+        a = self._pad(stats["counts"]) + self.beta
+        return {"W": a / a.sum(-1, keepdim=True)}
+
+    def _lengths(self, count: int, generator: torch.Generator) -> Tensor:
+        """Words per pseudo-utterance ``[count]``: fixed, or drawn from the lengths seen."""
+        device = generator.device
+        if self.pseudo_length != "observed":
+            return torch.full((count,), int(self.pseudo_length), device=device)
+        seen = torch.tensor(self.lengths or [1], device=device)
+        return seen[torch.randint(len(seen), (count,), generator=generator, device=device)]
+
+    def sample(self, stats: Stats, slot: Tensor, generator: torch.Generator) -> Tensor:
+        """Pseudo-utterances ``[*B, R, G]`` (counts) of :attr:`pseudo_length` words."""
+        a = self._pad(stats["counts"]) + self.beta  # [R, L, G]
+        R, L, G = a.shape
+        batch = slot.shape[:-1]
+        alpha = a.expand(*batch, R, L, G).gather(-2, slot[..., None, None].expand(*batch, R, 1, G))
+        alpha = alpha.squeeze(-2).reshape(-1, G)  # [N, G]
+        lengths = self._lengths(alpha.shape[0], generator).unsqueeze(-1)  # [N, 1]
+        longest = int(lengths.max()) if lengths.numel() else 0
+        counts = torch.zeros_like(alpha)
+        if self.predictive == "paper":  # words i.i.d. from the posterior mean
+            words = torch.multinomial(alpha, longest, replacement=True, generator=generator)
+            spoken = torch.arange(longest, device=a.device) < lengths
+            counts.scatter_add_(-1, words, spoken.to(counts.dtype))
+        else:  # Polya urn: each word drawn joins the counts
+            for b in range(longest):
+                word = torch.multinomial(alpha + counts, 1, generator=generator)
+                counts.scatter_add_(-1, word, (lengths > b).to(counts.dtype))
+        return counts.reshape(*batch, R, G)
+
+    def entropy(self, stats: Stats) -> Tensor:
+        """Entropy of Dir(t_l + β) over the current vocabulary, per slot ``[.., R, L]``."""
+        a = self._pad(stats["counts"]) + self.beta
+        return torch.distributions.Dirichlet(a, validate_args=False).entropy()
+
+    def enumerate_support(self, *, device: torch.device, dtype: torch.dtype) -> Tensor | None:
+        """The ``G`` one-word utterances when pseudo-utterances have one word, else ``None``."""
+        if self.pseudo_length != 1:
+            return None
+        return torch.eye(self.vocabulary_size, device=device, dtype=dtype)
+
+    # -- non-particle state -------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        return {"words": list(self.words), "lengths": list(self.lengths)}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.words = list(state["words"])
+        self.index = {word: g for g, word in enumerate(self.words)}
+        self.lengths = list(state["lengths"])

@@ -1,0 +1,184 @@
+"""``GaussianPosition``: positions as Gaussians with a Normal-inverse-Wishart prior.
+
+Paper, Eq. (x) and Appendix A.3, Eq. (x_n): with the NIW posterior of slot ``k``
+(``t`` points, mean ``x̄``)
+
+    κ_k = κ0 + t,  ν_k = ν0 + t,  m_k = (t x̄ + κ0 m0) / κ_k,
+    V_k = V0 + Σ x xᵀ + κ0 m0 m0ᵀ − κ_k m_k m_kᵀ,
+
+the posterior predictive is the Student-t
+
+    p(x | k) = St(x | m_k, V_k (κ_k + 1) / (κ_k (ν_k − D + 1)), ν_k − D + 1).
+
+Statistics per particle and slot: ``n [R, K]``, ``sum_x [R, K, D]``, ``sum_xx [R, K, D, D]``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pyro.distributions as dist
+import torch
+from torch import Tensor
+
+from models.base import Attachment, Component, Stats, one_hot_slots
+from spcoae_torch.rng import seeded_from
+
+
+class GaussianPosition(Component):
+    """Gaussian position distributions of any dimension ``D`` with an NIW prior.
+
+    Args:
+        m0: prior mean ``[D]``.
+        kappa0: prior pseudo-count of the mean (> 0).
+        V0: IW scale matrix ``[D, D]`` (symmetric positive definite).
+        nu0: IW degrees of freedom (> D − 1).
+    """
+
+    event_dim = 1
+
+    def __init__(
+        self,
+        m0: Sequence[float] = (0.0, 0.0),
+        kappa0: float = 0.001,
+        V0: Sequence[Sequence[float]] = ((1.5, 0.0), (0.0, 1.5)),
+        nu0: float = 4.0,
+        *,
+        name: str = "position",
+        attach: Attachment = "i",
+    ) -> None:
+        super().__init__(name, attach)
+        m0_t = torch.as_tensor(m0, dtype=torch.float64)
+        V0_t = torch.as_tensor(V0, dtype=torch.float64)
+        dim = m0_t.shape[-1] if m0_t.dim() == 1 else -1
+        if m0_t.dim() != 1 or V0_t.shape != (dim, dim):
+            raise ValueError(f"{name}: m0 must be [D] and V0 [D, D], got {tuple(m0_t.shape)} "
+                             f"and {tuple(V0_t.shape)}")
+        if not kappa0 > 0:
+            raise ValueError(f"{name}: kappa0 must be > 0, got {kappa0}")
+        if not nu0 > dim - 1:
+            raise ValueError(f"{name}: nu0 must be > D - 1 = {dim - 1}, got {nu0}")
+        if not torch.allclose(V0_t, V0_t.T) or torch.linalg.eigvalsh(V0_t).min() <= 0:
+            raise ValueError(f"{name}: V0 must be symmetric positive definite")
+        self.dim = dim
+        self.m0, self.kappa0, self.V0, self.nu0 = m0_t, float(kappa0), V0_t, float(nu0)
+
+    # -- observations -------------------------------------------------------------------------
+    def validate(self, value: Any) -> None:
+        try:
+            array = np.asarray(value.cpu() if isinstance(value, Tensor) else value, dtype=float)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{self.name}: not a numeric position: {value!r}") from error
+        if array.shape != (self.dim,):
+            raise ValueError(
+                f"{self.name}: expected a position of dimension {self.dim}, got shape "
+                f"{array.shape} ({value!r})"
+            )
+        if not np.isfinite(array).all():
+            raise ValueError(f"{self.name}: position must be finite, got {value!r}")
+
+    def encode(self, value: Any, *, device: torch.device, dtype: torch.dtype) -> Tensor:
+        return torch.as_tensor(np.asarray(value, dtype=float), device=device, dtype=dtype)
+
+    # -- statistics ---------------------------------------------------------------------------
+    def init_stats(
+        self, num_particles: int, num_slots: int, *, device: torch.device, dtype: torch.dtype
+    ) -> Stats:
+        R, K, D = num_particles, num_slots, self.dim
+        return {
+            "n": torch.zeros(R, K, device=device, dtype=dtype),
+            "sum_x": torch.zeros(R, K, D, device=device, dtype=dtype),
+            "sum_xx": torch.zeros(R, K, D, D, device=device, dtype=dtype),
+        }
+
+    def niw_posterior(self, stats: Stats) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """``(m [.., D], kappa [..], V [.., D, D], nu [..])`` of every slot (Appendix A.3)."""
+        n, sum_x, sum_xx = stats["n"], stats["sum_x"], stats["sum_xx"]
+        m0 = self.m0.to(n)
+        V0 = self.V0.to(n)
+        kappa = self.kappa0 + n
+        nu = self.nu0 + n
+        m = (sum_x + self.kappa0 * m0) / kappa.unsqueeze(-1)
+        V = (
+            V0
+            + sum_xx
+            + self.kappa0 * torch.outer(m0, m0)
+            - kappa[..., None, None] * m.unsqueeze(-1) * m.unsqueeze(-2)
+        )
+        V = 0.5 * (V + V.transpose(-1, -2))
+        return m, kappa, V, nu
+
+    def predictive(self, stats: Stats) -> dist.MultivariateStudentT:
+        """The Student-t posterior predictive of every slot, batch shape ``[.., R, S]``."""
+        m, kappa, V, nu = self.niw_posterior(stats)
+        df = nu - self.dim + 1
+        scale = V * ((kappa + 1) / (kappa * df))[..., None, None]
+        return dist.MultivariateStudentT(
+            df, m, torch.linalg.cholesky(scale), validate_args=False
+        )
+
+    def log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
+        return self.predictive(stats).log_prob(x.unsqueeze(-2))
+
+    def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
+        onehot = one_hot_slots(slot, stats["n"].shape[-1], stats["n"].dtype)  # [*B, R, K]
+        xk = x.unsqueeze(-2)  # [*B, R|1, 1, D]
+        return {
+            "n": stats["n"] + onehot,
+            "sum_x": stats["sum_x"] + onehot.unsqueeze(-1) * xk,
+            "sum_xx": stats["sum_xx"]
+            + onehot[..., None, None] * (xk.unsqueeze(-1) * xk.unsqueeze(-2)),
+        }
+
+    def posterior_mean(self, stats: Stats) -> dict[str, Tensor]:
+        """``mu [.., K, D]`` = m_k and ``Sigma [.., K, D, D]`` = V_k / (ν_k − D − 1).
+
+        The inverse-Wishart mean exists only for ν_k > D + 1; where it does not (only with a
+        small ν0), the mode V_k / (ν_k + D + 1) is returned instead.
+        """
+        m, _, V, nu = self.niw_posterior(stats)
+        denominator = torch.where(nu > self.dim + 1, nu - self.dim - 1, nu + self.dim + 1)
+        return {"mu": m, "Sigma": V / denominator[..., None, None]}
+
+    def sample(self, stats: Stats, slot: Tensor, generator: torch.Generator) -> Tensor:
+        predictive = self.predictive(stats)  # batch [R, K]
+        index = slot.unsqueeze(-1)  # [*B, R, 1]
+        R, K = stats["n"].shape[-2:]
+        batch = slot.shape[:-1]
+        df = predictive.df.expand(*batch, R, K).gather(-1, index).squeeze(-1)
+        loc = predictive.loc.expand(*batch, R, K, self.dim)
+        loc = loc.gather(-2, index.unsqueeze(-1).expand(*batch, R, 1, self.dim)).squeeze(-2)
+        tril = predictive.scale_tril.expand(*batch, R, K, self.dim, self.dim)
+        tril = tril.gather(
+            -3, index[..., None, None].expand(*batch, R, 1, self.dim, self.dim)
+        ).squeeze(-3)
+        with seeded_from(generator):
+            return dist.MultivariateStudentT(df, loc, tril, validate_args=False).sample()
+
+    def entropy(self, stats: Stats) -> Tensor:
+        """Entropy of NIW(m_k, κ_k, V_k, ν_k) per slot, in closed form.
+
+        H[NIW] = H[IW(V, ν)] + D/2 (1 + log 2π) − D/2 log κ + ½ E[log |Σ|], with
+        H[IW] = H[W(ν, V⁻¹)] − (D + 1) E[log |Λ|] (Λ = Σ⁻¹) and
+        E[log |Λ|] = ψ_D(ν/2) + D log 2 − log |V|.
+        """
+        _, kappa, V, nu = self.niw_posterior(stats)
+        D = self.dim
+        logdet_V = torch.logdet(V)
+        d = torch.arange(D, dtype=nu.dtype, device=nu.device)
+        e_logdet_precision = (
+            torch.digamma((nu.unsqueeze(-1) - d) / 2).sum(-1) + D * math.log(2.0) - logdet_V
+        )
+        wishart = torch.distributions.Wishart(
+            df=nu, precision_matrix=V, validate_args=False
+        )  # precision_matrix of W is the IW scale: W(ν, V⁻¹)
+        h_iw = wishart.entropy() - (D + 1) * e_logdet_precision
+        return (
+            h_iw
+            + 0.5 * D * (1.0 + math.log(2 * math.pi))
+            - 0.5 * D * torch.log(kappa)
+            - 0.5 * e_logdet_precision
+        )

@@ -1,0 +1,162 @@
+"""The spatial concept model: the prior over (C, i) composed with pluggable components.
+
+The engine never names a modality: it asks every component for its log predictive under every
+slot, adds a component attached to ``C`` along the concept axis and one attached to ``i`` along
+the position axis, and adds the prior over (C, i). That sum is the log of the terms of Eq. (qn):
+
+    log q̃(l, k) = log p(C=l, i=k | counts) + Σ_{c on C} log p(x^c | l) + Σ_{c on i} log p(x^c | k).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from models.base import Component, Stats
+from spcoae_torch.concept_prior import ConceptPrior
+from spcoae_torch.particles import ParticleState
+
+Encoded = dict[str, Tensor]
+
+
+class SpatialConceptModel:
+    """Components (modalities) on C and on i, and the weak-limit prior over (C, i)."""
+
+    def __init__(self, components: Sequence[Component], prior: ConceptPrior) -> None:
+        names = [c.name for c in components]
+        if len(set(names)) != len(names):
+            raise ValueError(f"component names must be unique, got {names}")
+        if not components:
+            raise ValueError("a model needs at least one component")
+        self.components = list(components)
+        self.prior = prior
+
+    @property
+    def L(self) -> int:
+        return self.prior.L
+
+    @property
+    def K(self) -> int:
+        return self.prior.K
+
+    def component(self, name: str) -> Component:
+        for c in self.components:
+            if c.name == name:
+                return c
+        raise KeyError(f"no component named {name!r}; the model has {self.names}")
+
+    @property
+    def names(self) -> list[str]:
+        return [c.name for c in self.components]
+
+    def num_slots(self, component: Component) -> int:
+        return self.L if component.attach == "C" else self.K
+
+    # -- state ---------------------------------------------------------------------------------
+    def init_state(
+        self, num_particles: int, *, device: torch.device, dtype: torch.dtype
+    ) -> ParticleState:
+        R = num_particles
+        return ParticleState(
+            n_ci=torch.zeros(R, self.L, self.K, device=device, dtype=dtype),
+            stats={
+                c.name: c.init_stats(R, self.num_slots(c), device=device, dtype=dtype)
+                for c in self.components
+            },
+            log_weights=torch.zeros(R, device=device, dtype=dtype),
+            concepts=torch.zeros(R, 0, device=device, dtype=torch.long),
+            positions=torch.zeros(R, 0, device=device, dtype=torch.long),
+            log_evidence=torch.zeros((), device=device, dtype=dtype),
+        )
+
+    # -- observations --------------------------------------------------------------------------
+    def validate(self, observation: Mapping[str, Any]) -> None:
+        """Raise ``ValueError`` naming what is wrong with ``observation``; change nothing."""
+        unknown = sorted(set(observation) - set(self.names))
+        if unknown:
+            raise ValueError(f"observation has modalities the model lacks: {unknown}; "
+                             f"the model has {self.names}")
+        for c in self.components:
+            if c.name in observation:
+                c.validate(observation[c.name])
+
+    def encode(
+        self, observation: Mapping[str, Any], *, device: torch.device, dtype: torch.dtype
+    ) -> Encoded:
+        """Validate every modality first, then encode each (which may grow a vocabulary)."""
+        self.validate(observation)
+        return {
+            c.name: c.encode(observation[c.name], device=device, dtype=dtype)
+            for c in self.components
+            if c.name in observation
+        }
+
+    # -- the terms of Eq. (qn) -----------------------------------------------------------------
+    def log_joint(self, n_ci: Tensor, stats: Mapping[str, Stats], encoded: Encoded) -> Tensor:
+        """``log q̃(l, k)`` of Eq. (qn): encoded values ``[*B, R|1, *event]`` -> ``[*B, R, L, K]``.
+
+        A modality missing from ``encoded`` is unobserved and contributes nothing.
+        """
+        total = self.prior.log_prob(n_ci)
+        for c in self.components:
+            if c.name not in encoded:
+                continue
+            lp = c.log_predictive(stats[c.name], encoded[c.name])
+            total = total + (lp.unsqueeze(-1) if c.attach == "C" else lp.unsqueeze(-2))
+        return total
+
+    def log_slot_predictive(
+        self, stats: Mapping[str, Stats], encoded: Encoded, attach: str
+    ) -> Tensor | None:
+        """Σ of the log predictives of the observed components on ``attach``: ``[*B, R, S]``."""
+        total = None
+        for c in self.components:
+            if c.attach == attach and c.name in encoded:
+                lp = c.log_predictive(stats[c.name], encoded[c.name])
+                total = lp if total is None else total + lp
+        return total
+
+    def assign(
+        self,
+        n_ci: Tensor,
+        stats: Mapping[str, Stats],
+        encoded: Encoded,
+        concept: Tensor,
+        position: Tensor,
+    ) -> tuple[Tensor, dict[str, Stats]]:
+        """Add an observation to concept ``concept [*B, R]`` and position ``position [*B, R]``."""
+        flat = torch.nn.functional.one_hot(concept * self.K + position, self.L * self.K)
+        n_ci = n_ci + flat.to(n_ci.dtype).unflatten(-1, (self.L, self.K))
+        new_stats = dict(stats)
+        for c in self.components:
+            if c.name in encoded:
+                slot = concept if c.attach == "C" else position
+                new_stats[c.name] = c.update(stats[c.name], encoded[c.name], slot)
+        return n_ci, new_stats
+
+    # -- parameters ----------------------------------------------------------------------------
+    def posterior_means(self, state: ParticleState) -> dict[str, Tensor]:
+        """Θ per particle (Appendix A.4): π, φ and every component's parameter means."""
+        means = dict(self.prior.posterior_mean(state.n_ci))
+        for c in self.components:
+            for key, value in c.posterior_mean(state.stats[c.name]).items():
+                means[f"{c.name}.{key}"] = value
+        return means
+
+    def parameter_entropy(self, n_ci: Tensor, stats: Mapping[str, Stats]) -> Tensor:
+        """H[p(Θ | C, i, X)] per particle ``[.., R]``: Dirichlet and component entropies."""
+        total = self.prior.entropy(n_ci)
+        for c in self.components:
+            total = total + c.entropy(stats[c.name]).sum(-1)
+        return total
+
+    # -- non-particle state --------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        return {c.name: c.state_dict() for c in self.components}
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        for c in self.components:
+            c.load_state_dict(state[c.name])

@@ -1,0 +1,214 @@
+"""The Rao-Blackwellized particle filter of the paper's online learning (Algorithm 1).
+
+One :meth:`ParticleFilter.update` per observation, for all particles at once:
+
+1. sampling: (C_n, i_n) ~ q_n(l, k) ∝ q̃(l, k), the terms of Eq. (qn) (Appendix A.3);
+2. importance: ω_n = ω_{n-1} · Σ_{l,k} q̃(l, k), Eq. (weight) with Eq. (weight_sum_ci);
+3. resampling by a named scheme, every step (the paper) or when the effective sample size
+   drops below ``ess_threshold · R`` (then weights are kept and used downstream).
+
+The parameters Θ are integrated out; their posterior means per particle come from
+:meth:`ParticleFilter.posterior_means` (Appendix A.4). The running log evidence is the
+standard SMC estimate log Ẑ_n = log Ẑ_{n-1} + log Σ_r W̄_{n-1}^r Σ_{l,k} q̃^r(l, k).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from spcoae_torch.model import Encoded, SpatialConceptModel
+from spcoae_torch.particles import ParticleState
+from spcoae_torch.rng import categorical
+from spcoae_torch.smc.resampling import get_resampler
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one update did: ``log_increment`` of the evidence, ESS before resampling."""
+
+    log_increment: float
+    ess: float
+    resampled: bool
+
+
+def propagate(
+    model: SpatialConceptModel,
+    state: ParticleState,
+    encoded: Encoded,
+    generator: torch.Generator,
+) -> tuple[ParticleState, Tensor]:
+    """Steps 1-2 for every particle: sample (C_n, i_n) from q_n and reweight.
+
+    Returns the new state (weights not normalised, no resampling) and the log incremental
+    weights ``log Σ_{l,k} q̃(l, k)``: ``[R]``.
+    """
+    batched = {name: x.unsqueeze(0) for name, x in encoded.items()}  # [1, *event]: all particles
+    log_terms = model.log_joint(state.n_ci, state.stats, batched)  # [R, L, K]
+    flat = log_terms.flatten(-2)
+    log_increment = torch.logsumexp(flat, dim=-1)
+    choice = categorical(flat, generator)
+    concept, position = choice // model.K, choice % model.K
+    n_ci, stats = model.assign(state.n_ci, state.stats, batched, concept, position)
+    prior_weights = torch.log_softmax(state.log_weights, dim=0)
+    new_state = ParticleState(
+        n_ci=n_ci,
+        stats=stats,
+        log_weights=state.log_weights + log_increment,
+        concepts=torch.cat([state.concepts, concept.unsqueeze(1)], dim=1),
+        positions=torch.cat([state.positions, position.unsqueeze(1)], dim=1),
+        log_evidence=state.log_evidence + torch.logsumexp(prior_weights + log_increment, 0),
+    )
+    return new_state, log_increment
+
+
+class ParticleFilter:
+    """Online learning of spatial concepts with ``R`` particles.
+
+    Args:
+        model: the composed model (components and the prior over (C, i)).
+        num_particles: R (1000 in the paper).
+        resampling: a name from :data:`~spcoae_torch.smc.resampling.RESAMPLERS`.
+        ess_threshold: ``None`` resamples every step (the paper); a fraction in (0, 1]
+            resamples only when ESS < ``ess_threshold · R``.
+        device, dtype: where the particles live (float64 on the CPU by default).
+        seed: seeds the filter's own ``torch.Generator``.
+    """
+
+    def __init__(
+        self,
+        model: SpatialConceptModel,
+        num_particles: int = 1000,
+        *,
+        resampling: str = "multinomial",
+        ess_threshold: float | None = None,
+        device: torch.device | str | None = None,
+        dtype: torch.dtype = torch.float64,
+        seed: int = 0,
+    ) -> None:
+        if not isinstance(num_particles, int) or num_particles < 1:
+            raise ValueError(f"num_particles must be a positive int, got {num_particles!r}")
+        if ess_threshold is not None and not 0 < ess_threshold <= 1:
+            raise ValueError(f"ess_threshold must be in (0, 1] or None, got {ess_threshold}")
+        self.model = model
+        self.resampling = resampling
+        self._resample = get_resampler(resampling)
+        self.ess_threshold = ess_threshold
+        self.device = torch.device(device) if device is not None else torch.device("cpu")
+        self.dtype = dtype
+        self.generator = torch.Generator(device=self.device)
+        self.generator.manual_seed(seed)
+        self.state = model.init_state(num_particles, device=self.device, dtype=dtype)
+        self.just_resampled = True
+
+    @property
+    def num_particles(self) -> int:
+        return self.state.num_particles
+
+    @property
+    def num_observations(self) -> int:
+        return self.state.num_observations
+
+    @property
+    def log_evidence(self) -> float:
+        """The running estimate of log p(X_1:N) of all data seen."""
+        return float(self.state.log_evidence)
+
+    def weights(self) -> Tensor:
+        """Normalised particle weights ``[R]`` (uniform right after resampling)."""
+        return self.state.normalized_weights()
+
+    def effective_sample_size(self) -> float:
+        return float(self.state.effective_sample_size())
+
+    def encode(self, observation: Mapping[str, Any]) -> Encoded:
+        """Validate and encode an observation (raises ``ValueError``, state unchanged)."""
+        return self.model.encode(observation, device=self.device, dtype=self.dtype)
+
+    def update(self, observation: Mapping[str, Any]) -> StepResult:
+        """Learn one observation (Algorithm 1). Bad input raises ``ValueError`` unchanged."""
+        encoded = self.encode(observation)
+        before = self.state.log_evidence
+        state, _ = propagate(self.model, self.state, encoded, self.generator)
+        if not torch.isfinite(state.log_weights).any():
+            raise FloatingPointError("every particle has zero weight for this observation")
+        ess = float(state.effective_sample_size())
+        resample = self.ess_threshold is None or ess < self.ess_threshold * self.num_particles
+        if resample:
+            ancestors = self._resample(state.normalized_weights(), self.generator,
+                                       self.num_particles)
+            state = state.select(ancestors)
+            state.log_weights = torch.zeros_like(state.log_weights)
+        self.state = state
+        self.just_resampled = resample
+        for c in self.model.components:
+            if c.name in encoded:
+                c.observed(encoded[c.name])
+        return StepResult(
+            log_increment=float(self.state.log_evidence - before),
+            ess=ess,
+            resampled=resample,
+        )
+
+    # -- what was learned ----------------------------------------------------------------------
+    def posterior_means(self) -> dict[str, Tensor]:
+        """Θ per particle: ``pi [R, L]``, ``phi [R, L, K]`` and the components' means."""
+        return self.model.posterior_means(self.state)
+
+    def occupied(self) -> dict[str, Tensor]:
+        """Number of concepts and of position distributions in use per particle ``[R]``."""
+        n_ci = self.state.n_ci
+        return {
+            "concepts": (n_ci.sum(-1) > 0).sum(-1),
+            "positions": (n_ci.sum(-2) > 0).sum(-1),
+        }
+
+    def best_particle(self) -> int:
+        """Index of the particle with the largest weight (the first on ties)."""
+        return int(torch.argmax(self.state.log_weights))
+
+    # -- checkpoints ---------------------------------------------------------------------------
+    def state_dict(self) -> dict[str, Any]:
+        """Everything needed to resume exactly: tensors, RNG state, non-particle state."""
+        return {
+            "tensors": {k: t.clone() for k, t in self.state.tensors().items()},
+            "generator": self.generator.get_state(),
+            "model": self.model.state_dict(),
+            "just_resampled": self.just_resampled,
+            "config": {
+                "num_particles": self.num_particles,
+                "resampling": self.resampling,
+                "ess_threshold": self.ess_threshold,
+                "L": self.model.L,
+                "K": self.model.K,
+                "components": self.model.names,
+            },
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        """Restore :meth:`state_dict` output; refuses one made for another configuration."""
+        try:
+            config = state["config"]
+            expected = {"L": self.model.L, "K": self.model.K, "components": self.model.names}
+            for key, value in expected.items():
+                if config[key] != value:
+                    raise ValueError(f"checkpoint has {key}={config[key]!r}, model has {value!r}")
+            tensors = {
+                k: t.to(self.device, self.dtype if t.is_floating_point() else t.dtype)
+                for k, t in state["tensors"].items()
+            }
+            particle_state = ParticleState.from_tensors(tensors)
+            generator_state = state["generator"]
+        except (KeyError, TypeError, AttributeError) as error:
+            raise ValueError(f"not a particle-filter checkpoint: missing {error}") from error
+        self.model.load_state_dict(state["model"])
+        self.state = particle_state
+        self.generator.set_state(generator_state)
+        self.just_resampled = bool(state["just_resampled"])
+        self.resampling = config["resampling"]
+        self._resample = get_resampler(self.resampling)
+        self.ess_threshold = config["ess_threshold"]
