@@ -12,7 +12,8 @@ Shape conventions (``*B`` is any batch shape, ``R|1`` is ``R`` or a broadcast ``
 
 - an observation value, once encoded, is a tensor with :attr:`Component.event_dim` event dims;
 - ``log_predictive(stats, x)``: ``x [*B, R|1, *event]`` -> ``[*B, R, S]``;
-- ``update(stats, x, slot)``: ``x [*B, R|1, *event]``, ``slot [*B, R]`` -> stats ``[*B, R, S, ...]``;
+- ``update(stats, x, slot)``: ``x [*B, R|1, *event]``, ``slot [*B, R]``
+  -> stats ``[*B, R, S, ...]``;
 - ``sample(stats, slot, generator)``: ``slot [*B, R]`` -> ``x [*B, R, *event]``;
 - ``entropy(stats)``: ``[..., R, S]``.
 """

@@ -55,8 +55,10 @@ class GaussianPosition(Component):
         V0_t = torch.as_tensor(V0, dtype=torch.float64)
         dim = m0_t.shape[-1] if m0_t.dim() == 1 else -1
         if m0_t.dim() != 1 or V0_t.shape != (dim, dim):
-            raise ValueError(f"{name}: m0 must be [D] and V0 [D, D], got {tuple(m0_t.shape)} "
-                             f"and {tuple(V0_t.shape)}")
+            raise ValueError(
+                f"{name}: m0 must be [D] and V0 [D, D], got {tuple(m0_t.shape)} "
+                f"and {tuple(V0_t.shape)}"
+            )
         if not kappa0 > 0:
             raise ValueError(f"{name}: kappa0 must be > 0, got {kappa0}")
         if not nu0 > dim - 1:
@@ -116,9 +118,7 @@ class GaussianPosition(Component):
         m, kappa, V, nu = self.niw_posterior(stats)
         df = nu - self.dim + 1
         scale = V * ((kappa + 1) / (kappa * df))[..., None, None]
-        return dist.MultivariateStudentT(
-            df, m, torch.linalg.cholesky(scale), validate_args=False
-        )
+        return dist.MultivariateStudentT(df, m, torch.linalg.cholesky(scale), validate_args=False)
 
     def log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
         return self.predictive(stats).log_prob(x.unsqueeze(-2))

@@ -35,9 +35,9 @@ class ConceptPrior:
         """``log p(C_n = l, i_n = k | counts)``: ``n_ci [.., L, K]`` -> ``[.., L, K]``."""
         t_l = n_ci.sum(-1)
         t = t_l.sum(-1)
-        log_i_given_c = torch.log(n_ci + self.gamma / self.K) - torch.log(t_l + self.gamma)[
-            ..., None
-        ]
+        log_i_given_c = (
+            torch.log(n_ci + self.gamma / self.K) - torch.log(t_l + self.gamma)[..., None]
+        )
         log_c = torch.log(t_l + self.alpha / self.L) - torch.log(t + self.alpha)[..., None]
         return log_i_given_c + log_c.unsqueeze(-1)
 

@@ -26,8 +26,9 @@ def paper_model(
     h = hyper or Hyperparameters()
     components: list[Component] = [
         GaussianPosition(m0=h.m0, kappa0=h.kappa0, V0=h.V0, nu0=h.nu0),
-        BagOfWords(h.beta, vocabulary=vocabulary, predictive=word_predictive,
-                   pseudo_length=pseudo_length),
+        BagOfWords(
+            h.beta, vocabulary=vocabulary, predictive=word_predictive, pseudo_length=pseudo_length
+        ),
         *extra,
     ]
     return SpatialConceptModel(components, ConceptPrior(alpha=h.alpha, gamma=h.gamma, L=h.L, K=h.K))

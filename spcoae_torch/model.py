@@ -77,8 +77,9 @@ class SpatialConceptModel:
         """Raise ``ValueError`` naming what is wrong with ``observation``; change nothing."""
         unknown = sorted(set(observation) - set(self.names))
         if unknown:
-            raise ValueError(f"observation has modalities the model lacks: {unknown}; "
-                             f"the model has {self.names}")
+            raise ValueError(
+                f"observation has modalities the model lacks: {unknown}; the model has {self.names}"
+            )
         for c in self.components:
             if c.name in observation:
                 c.validate(observation[c.name])

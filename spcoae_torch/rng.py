@@ -32,4 +32,3 @@ def categorical(logits: Tensor, generator: torch.Generator) -> Tensor:
     u = u * cdf[..., -1:]
     index = torch.searchsorted(cdf.contiguous(), u.contiguous()).squeeze(-1)
     return index.clamp_(max=logits.shape[-1] - 1)
-

@@ -139,8 +139,9 @@ class ParticleFilter:
         ess = float(state.effective_sample_size())
         resample = self.ess_threshold is None or ess < self.ess_threshold * self.num_particles
         if resample:
-            ancestors = self._resample(state.normalized_weights(), self.generator,
-                                       self.num_particles)
+            ancestors = self._resample(
+                state.normalized_weights(), self.generator, self.num_particles
+            )
             state = state.select(ancestors)
             state.log_weights = torch.zeros_like(state.log_weights)
         self.state = state
