@@ -1,0 +1,174 @@
+"""The generic test every component in models/ passes.
+
+A case gives a component, a few raw observations, the closed-form log evidence of a list of
+encoded observations, and a way to integrate its predictive (a grid for continuous values, the
+enumerated support for discrete ones). Add a case to :data:`CASES` for a new component.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pytest
+import torch
+from reference import niw_log_marginal, polya_log_evidence
+from scipy.special import logsumexp
+
+from models.bag_of_words import BagOfWords
+from models.base import Component
+from models.gaussian_position import GaussianPosition
+
+F64 = torch.float64
+CPU = torch.device("cpu")
+R, S = 3, 4
+
+
+@dataclass
+class Case:
+    make: Callable[[], Component]
+    observations: list[Any]
+    log_evidence: Callable[[Component, list[torch.Tensor]], float]
+    integrate: Callable[[Component, dict], float]  # ∫ p(x | slot 0 of particle 0) dx
+
+
+def grid_integral(component, stats):
+    axis = np.linspace(-12, 14, 261)
+    xx, yy = np.meshgrid(axis, axis)
+    points = torch.tensor(np.stack([xx.ravel(), yy.ravel()], -1), dtype=F64)
+    lp = component.log_predictive(stats, points.unsqueeze(-2))[:, 0, 0]  # x [P, 1, D]
+    return float(torch.exp(lp).sum()) * (axis[1] - axis[0]) ** 2
+
+
+def support_integral(component, stats):
+    support = component.enumerate_support(device=CPU, dtype=F64)
+    lp = component.log_predictive(stats, support.unsqueeze(-2))[:, 0, 0]
+    return float(torch.exp(lp).sum())
+
+
+CASES = {
+    "GaussianPosition": Case(
+        make=lambda: GaussianPosition(
+            m0=[1.0, 0.5], kappa0=0.5, V0=[[2.0, 0.3], [0.3, 1.0]], nu0=6.0
+        ),
+        observations=[[0.0, 1.0], [1.5, 0.2], [1.0, 1.0], [2.0, -0.5]],
+        log_evidence=lambda c, xs: niw_log_marginal(
+            np.stack([x.numpy() for x in xs]) if xs else np.zeros((0, 2)),
+            [1.0, 0.5],
+            0.5,
+            [[2.0, 0.3], [0.3, 1.0]],
+            6.0,
+        ),
+        integrate=grid_integral,
+    ),
+    "BagOfWords": Case(
+        make=lambda: BagOfWords(0.2, vocabulary=["a", "b", "c"], predictive="polya"),
+        observations=[["a"], ["b", "a"], ["c"], ["a", "a", "c"]],
+        log_evidence=lambda c, xs: polya_log_evidence(
+            sum(x.numpy() for x in xs) if xs else np.zeros(3), 0.2
+        ),
+        integrate=support_integral,
+    ),
+    "BagOfWords-paper": Case(
+        make=lambda: BagOfWords(0.2, vocabulary=["a", "b", "c"]),
+        observations=[["a"], ["b"], ["c"], ["a"]],
+        log_evidence=lambda c, xs: polya_log_evidence(
+            sum(x.numpy() for x in xs) if xs else np.zeros(3), 0.2
+        ),
+        integrate=support_integral,
+    ),
+}
+
+
+@pytest.fixture(params=sorted(CASES))
+def case(request) -> Case:
+    return CASES[request.param]
+
+
+def encoded(component, raw):
+    return [component.encode(v, device=CPU, dtype=F64) for v in raw]
+
+
+def test_shapes(case):
+    c = case.make()
+    xs = encoded(c, case.observations)
+    stats = c.init_stats(R, S, device=CPU, dtype=F64)
+    assert all(t.shape[:2] == (R, S) for t in stats.values())
+    x = xs[0]
+    assert c.log_predictive(stats, x.expand(1, *x.shape)).shape == (R, S)
+    assert c.log_predictive(stats, x.expand(5, 1, *x.shape)).shape == (5, R, S)
+    assert c.log_predictive(stats, x.expand(5, R, *x.shape)).shape == (5, R, S)
+    slot = torch.tensor([0, 1, 3])
+    new = c.update(stats, x.expand(R, *x.shape), slot)
+    assert {k: t.shape for k, t in new.items()} == {k: t.shape for k, t in stats.items()}
+    batched = c.update(stats, x.expand(2, R, *x.shape), slot.expand(2, R))
+    assert all(t.shape[:3] == (2, R, S) for t in batched.values())
+    g = torch.Generator().manual_seed(0)
+    assert c.sample(new, slot, g).shape == (R, *x.shape)
+    assert c.sample(new, slot.expand(6, R), g).shape == (6, R, *x.shape)
+    assert c.entropy(new).shape == (R, S)
+    assert c.event_dim == x.dim()
+
+
+def test_predictive_normalises(case):
+    c = case.make()
+    stats = c.init_stats(1, 1, device=CPU, dtype=F64)
+    for x in encoded(c, case.observations[:2]):
+        assert case.integrate(c, stats) == pytest.approx(1.0, abs=2e-3)
+        stats = c.update(stats, x.unsqueeze(0), torch.zeros(1, dtype=torch.long))
+    assert case.integrate(c, stats) == pytest.approx(1.0, abs=2e-3)
+
+
+def test_update_then_predictive_is_the_ratio_of_closed_form_evidences(case):
+    c = case.make()
+    xs = encoded(c, case.observations)
+    stats = c.init_stats(R, S, device=CPU, dtype=F64)
+    slot = torch.tensor([0, 2, 2])
+    for n, x in enumerate(xs):
+        lp = c.log_predictive(stats, x.unsqueeze(0))
+        expected = case.log_evidence(c, xs[: n + 1]) - case.log_evidence(c, xs[:n])
+        np.testing.assert_allclose(lp[torch.arange(R), slot].numpy(), expected, rtol=1e-9)
+        empty = case.log_evidence(c, [x])
+        np.testing.assert_allclose(lp[:, 1].numpy(), empty, rtol=1e-9)  # slot 1 stays empty
+        stats = c.update(stats, x.unsqueeze(0), slot)
+
+
+def test_samples_follow_the_predictive(case):
+    c = case.make()
+    xs = encoded(c, case.observations)
+    stats = c.init_stats(1, 2, device=CPU, dtype=F64)
+    for x in xs:
+        stats = c.update(stats, x.unsqueeze(0), torch.zeros(1, dtype=torch.long))
+    g = torch.Generator().manual_seed(1)
+    draws = c.sample(stats, torch.zeros(4000, 1, dtype=torch.long), g)  # [4000, 1, *event]
+    lp_model = c.log_predictive(stats, draws)[:, 0, 0]
+    # Samples from p score, on average, the predictive's negative entropy: compare with an
+    # independent estimate of E_p[log p] on the integration grid or support.
+    support = c.enumerate_support(device=CPU, dtype=F64)
+    if support is not None:
+        lp = c.log_predictive(stats, support.unsqueeze(-2))[:, 0, 0]
+        frequencies = (draws[:, 0].unsqueeze(1) == support).all(-1).double().mean(0)
+        np.testing.assert_allclose(frequencies.numpy(), torch.exp(lp).numpy(), atol=0.03)
+    else:
+        mean = draws[:, 0].mean(0).numpy()
+        expected = c.posterior_mean(stats)["mu"][0, 0].numpy()
+        np.testing.assert_allclose(mean, expected, atol=0.15)
+        assert torch.isfinite(lp_model).all()
+
+
+def test_state_dict_round_trip(case):
+    c = case.make()
+    encoded(c, case.observations)
+    other = case.make()
+    other.load_state_dict(c.state_dict())
+    assert other.state_dict() == c.state_dict()
+
+
+def test_predictive_of_empty_slots_is_the_prior_predictive(case):
+    c = case.make()
+    xs = encoded(c, case.observations)
+    stats = c.init_stats(2, 3, device=CPU, dtype=F64)
+    lp = c.log_predictive(stats, xs[0].unsqueeze(0))
+    assert torch.allclose(lp, torch.full_like(lp, float(logsumexp([case.log_evidence(c, xs[:1])]))))

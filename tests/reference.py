@@ -1,0 +1,82 @@
+"""Independent closed forms and exact enumeration for the tests (numpy/scipy, no torch maths).
+
+Everything here is written from the textbook formulas (Murphy 2012, ch. 4-5; Minka 2000 for the
+Dirichlet-multinomial), not from the package's code, so a test comparing the two can fail.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from scipy.special import gammaln, logsumexp, multigammaln
+
+
+def niw_log_marginal(x: np.ndarray, m0, kappa0, V0, nu0) -> float:
+    """log p(x_1..x_n) under x ~ N(μ, Σ), (μ, Σ) ~ NIW(m0, κ0, V0, ν0); ``x [n, D]``."""
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    n, D = x.shape
+    m0, V0 = np.asarray(m0, float), np.asarray(V0, float)
+    if n == 0:
+        return 0.0
+    xbar = x.mean(0)
+    scatter = (x - xbar).T @ (x - xbar)
+    kappa_n, nu_n = kappa0 + n, nu0 + n
+    diff = (xbar - m0)[:, None]
+    V_n = V0 + scatter + (kappa0 * n / kappa_n) * (diff @ diff.T)
+    return float(
+        -0.5 * n * D * np.log(np.pi)
+        + multigammaln(nu_n / 2, D)
+        - multigammaln(nu0 / 2, D)
+        + 0.5 * nu0 * np.linalg.slogdet(V0)[1]
+        - 0.5 * nu_n * np.linalg.slogdet(V_n)[1]
+        + 0.5 * D * (np.log(kappa0) - np.log(kappa_n))
+    )
+
+
+def polya_log_evidence(counts: np.ndarray, beta: float) -> float:
+    """log p(word sequence) with word probabilities ~ Dir(β, ..., β); ``counts [G]`` totals."""
+    counts = np.asarray(counts, float)
+    G = counts.shape[-1]
+    return float(
+        gammaln(G * beta)
+        - gammaln(G * beta + counts.sum())
+        + (gammaln(beta + counts) - gammaln(beta)).sum()
+    )
+
+
+def dirichlet_sequence_log_prob(labels: np.ndarray, size: int, concentration: float) -> float:
+    """log p(label sequence) with label probabilities ~ Dir(concentration / size each)."""
+    counts = np.bincount(np.asarray(labels, int), minlength=size).astype(float)
+    a = concentration / size
+    return float(
+        gammaln(concentration)
+        - gammaln(concentration + counts.sum())
+        + (gammaln(a + counts) - gammaln(a)).sum()
+    )
+
+
+def enumerate_posterior(xs, bags, *, L, K, alpha, gamma, beta, m0, kappa0, V0, nu0):
+    """Every (C_1:N, i_1:N) with its exact log joint p(C, i, x, S).
+
+    ``xs [N, D]`` positions, ``bags [N, G]`` word counts (a row may be all zero). Returns the
+    list of (C tuple, i tuple) and the array of log joints.
+    """
+    xs, bags = np.asarray(xs, float), np.asarray(bags, float)
+    N = len(xs)
+    assignments, log_joints = [], []
+    for c in itertools.product(range(L), repeat=N):
+        c_arr = np.array(c)
+        log_c = dirichlet_sequence_log_prob(c_arr, L, alpha)
+        log_words = sum(polya_log_evidence(bags[c_arr == l].sum(0), beta) for l in set(c))
+        for i in itertools.product(range(K), repeat=N):
+            i_arr = np.array(i)
+            log_i = sum(dirichlet_sequence_log_prob(i_arr[c_arr == l], K, gamma) for l in set(c))
+            log_x = sum(niw_log_marginal(xs[i_arr == k], m0, kappa0, V0, nu0) for k in set(i))
+            assignments.append((c, i))
+            log_joints.append(log_c + log_i + log_words + log_x)
+    return assignments, np.array(log_joints)
+
+
+def log_evidence(log_joints: np.ndarray) -> float:
+    return float(logsumexp(log_joints))
