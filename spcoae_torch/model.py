@@ -67,8 +67,6 @@ class SpatialConceptModel:
                 for c in self.components
             },
             log_weights=torch.zeros(R, device=device, dtype=dtype),
-            concepts=torch.zeros(R, 0, device=device, dtype=torch.long),
-            positions=torch.zeros(R, 0, device=device, dtype=torch.long),
             log_evidence=torch.zeros((), device=device, dtype=dtype),
         )
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import torch
 from torch import Tensor
@@ -10,26 +11,83 @@ from torch import Tensor
 from models.base import Stats
 
 
-@dataclass
+@dataclass(frozen=True)
+class Genealogy:
+    """What each particle assigned at every step, kept without copying the past.
+
+    Step ``n`` records the pre-resampling assignments ``concepts[n], positions[n] [R]`` and the
+    ancestors ``ancestors[n] [R]`` chosen by the resampling that followed (``arange(R)`` when
+    none did). A step costs ``O(R)``; the full history ``[R, N]`` of the current particles is
+    rebuilt on demand by following the ancestors backwards (:meth:`trace`, ``O(R N)``).
+    """
+
+    concepts: tuple[Tensor, ...] = ()
+    positions: tuple[Tensor, ...] = ()
+    ancestors: tuple[Tensor, ...] = ()
+
+    def __len__(self) -> int:
+        return len(self.concepts)
+
+    def append(self, concept: Tensor, position: Tensor) -> Genealogy:
+        identity = torch.arange(concept.shape[-1], device=concept.device)
+        return Genealogy(self.concepts + (concept,), self.positions + (position,),
+                         self.ancestors + (identity,))
+
+    def resampled(self, ancestors: Tensor) -> Genealogy:
+        """The genealogy after the last step's particles were resampled to ``ancestors``."""
+        if not self.concepts:
+            return self
+        last = self.ancestors[-1][ancestors]
+        return Genealogy(self.concepts, self.positions, self.ancestors[:-1] + (last,))
+
+    def trace(self) -> tuple[Tensor, Tensor]:
+        """``(concepts, positions)``, each ``[R, N]``: the history of the current particles."""
+        if not self.concepts:
+            raise ValueError("trace of an empty genealogy")
+        steps = len(self.concepts)
+        R = self.ancestors[-1].shape[0]
+        device = self.ancestors[-1].device
+        concepts = torch.empty(R, steps, dtype=torch.long, device=device)
+        positions = torch.empty_like(concepts)
+        index = torch.arange(R, device=device)
+        for n in range(steps - 1, -1, -1):
+            index = self.ancestors[n][index]
+            concepts[:, n] = self.concepts[n][index]
+            positions[:, n] = self.positions[n][index]
+        return concepts, positions
+
+    def stacked(self) -> dict[str, Tensor]:
+        """``[N, R]`` tensors of the three records (for checkpoints)."""
+        return {
+            "concepts": torch.stack(self.concepts),
+            "positions": torch.stack(self.positions),
+            "ancestors": torch.stack(self.ancestors),
+        }
+
+    @classmethod
+    def from_stacked(cls, tensors: dict[str, Tensor]) -> Genealogy:
+        return cls(tuple(tensors["concepts"].unbind(0)), tuple(tensors["positions"].unbind(0)),
+                   tuple(tensors["ancestors"].unbind(0)))
+
+
+@dataclass(frozen=True)
 class ParticleState:
-    """All particles at once.
+    """All particles at once (immutable: an update makes a new state).
 
     Attributes:
         n_ci: ``[R, L, K]`` how many observations each particle put in concept l and
             position distribution k (``t_lk``; ``t_l`` and ``t`` are its sums).
         stats: per component name, its sufficient statistics ``[R, S, ...]``.
         log_weights: ``[R]`` unnormalised log importance weights (0 after resampling).
-        concepts: ``[R, N]`` the concept C_n each particle gave each observation so far.
-        positions: ``[R, N]`` the position distribution i_n of each observation.
         log_evidence: running estimate of log p(X_1:N) (a 0-dim tensor).
+        genealogy: the assignments of every step (see :class:`Genealogy`).
     """
 
     n_ci: Tensor
     stats: dict[str, Stats]
     log_weights: Tensor
-    concepts: Tensor
-    positions: Tensor
-    log_evidence: Tensor = field(default_factory=lambda: torch.zeros((), dtype=torch.float64))
+    log_evidence: Tensor
+    genealogy: Genealogy = field(default_factory=Genealogy)
 
     @property
     def num_particles(self) -> int:
@@ -37,20 +95,36 @@ class ParticleState:
 
     @property
     def num_observations(self) -> int:
-        return self.concepts.shape[1]
+        return len(self.genealogy)
+
+    @cached_property
+    def _trace(self) -> tuple[Tensor, Tensor]:
+        if not len(self.genealogy):
+            empty = torch.zeros(self.num_particles, 0, dtype=torch.long, device=self.n_ci.device)
+            return empty, empty
+        return self.genealogy.trace()
+
+    @property
+    def concepts(self) -> Tensor:
+        """``[R, N]``: the concept C_n each particle gave each observation."""
+        return self._trace[0]
+
+    @property
+    def positions(self) -> Tensor:
+        """``[R, N]``: the position distribution i_n each particle gave each observation."""
+        return self._trace[1]
 
     def select(self, ancestors: Tensor) -> ParticleState:
-        """The state of particles ``ancestors [R']`` (resampling): ``t[ancestors]`` on all."""
+        """Resampling: the state of particles ``ancestors [R]`` with uniform weights."""
         return ParticleState(
             n_ci=self.n_ci[ancestors],
             stats={
                 name: {key: t[ancestors] for key, t in stats.items()}
                 for name, stats in self.stats.items()
             },
-            log_weights=self.log_weights[ancestors],
-            concepts=self.concepts[ancestors],
-            positions=self.positions[ancestors],
+            log_weights=torch.zeros_like(self.log_weights),
             log_evidence=self.log_evidence,
+            genealogy=self.genealogy.resampled(ancestors),
         )
 
     def normalized_weights(self) -> Tensor:
@@ -67,10 +141,11 @@ class ParticleState:
         flat = {
             "n_ci": self.n_ci,
             "log_weights": self.log_weights,
-            "concepts": self.concepts,
-            "positions": self.positions,
             "log_evidence": self.log_evidence,
         }
+        if len(self.genealogy):
+            for key, t in self.genealogy.stacked().items():
+                flat[f"genealogy.{key}"] = t
         for name, stats in self.stats.items():
             for key, t in stats.items():
                 flat[f"stats.{name}.{key}"] = t
@@ -80,15 +155,17 @@ class ParticleState:
     def from_tensors(cls, flat: dict[str, Tensor]) -> ParticleState:
         """Inverse of :meth:`tensors`."""
         stats: dict[str, Stats] = {}
+        history: dict[str, Tensor] = {}
         for key, t in flat.items():
             if key.startswith("stats."):
                 _, name, stat = key.split(".", 2)
                 stats.setdefault(name, {})[stat] = t
+            elif key.startswith("genealogy."):
+                history[key.split(".", 1)[1]] = t
         return cls(
             n_ci=flat["n_ci"],
             stats=stats,
             log_weights=flat["log_weights"],
-            concepts=flat["concepts"],
-            positions=flat["positions"],
             log_evidence=flat["log_evidence"],
+            genealogy=Genealogy.from_stacked(history) if history else Genealogy(),
         )

@@ -59,9 +59,8 @@ def propagate(
         n_ci=n_ci,
         stats=stats,
         log_weights=state.log_weights + log_increment,
-        concepts=torch.cat([state.concepts, concept.unsqueeze(1)], dim=1),
-        positions=torch.cat([state.positions, position.unsqueeze(1)], dim=1),
         log_evidence=state.log_evidence + torch.logsumexp(prior_weights + log_increment, 0),
+        genealogy=state.genealogy.append(concept, position),
     )
     return new_state, log_increment
 
@@ -143,7 +142,6 @@ class ParticleFilter:
                 state.normalized_weights(), self.generator, self.num_particles
             )
             state = state.select(ancestors)
-            state.log_weights = torch.zeros_like(state.log_weights)
         self.state = state
         self.just_resampled = resample
         for c in self.model.components:
