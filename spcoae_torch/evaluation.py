@@ -1,0 +1,75 @@
+"""What the robot has learned, measured against the ground truth at every step.
+
+- ARI (step-by-step): the observations so far, each particle's C_n (or i_n) against the place
+  of the candidate where it was heard, weighted over particles.
+- ARI (predictive padding): every candidate. A candidate already observed keeps the assignment
+  of its latest observation; an unobserved one gets, under each particle, the MAP (C, i) of the
+  posterior predictive given its position alone, p(C=l, i=k | x_a, Z^r) ∝ p(C=l, i=k | Z^r)
+  p(x_a | k, Z^r), the terms of Eq. (qn) without the words (Θ integrated out, as everywhere in
+  the filter).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from spcoae_torch.metrics import weighted_ari
+from spcoae_torch.model import SpatialConceptModel
+from spcoae_torch.particles import ParticleState
+
+
+def predictive_assignments(
+    model: SpatialConceptModel,
+    state: ParticleState,
+    given: Mapping[str, Tensor],
+    chunk: int = 32,
+) -> tuple[Tensor, Tensor]:
+    """MAP (C, i) of every candidate under every particle: ``given`` ``[A, *event]`` ->
+    ``(concepts [R, A], positions [R, A])``. Memory: ``chunk · R · L · K`` values."""
+    A = next(iter(given.values())).shape[0]
+    concepts, positions = [], []
+    for start in range(0, A, chunk):
+        part = {name: x[start : start + chunk].unsqueeze(1) for name, x in given.items()}
+        flat = model.log_joint(state.n_ci, state.stats, part).flatten(-2)  # [a, R, L K]
+        best = flat.argmax(-1)
+        concepts.append(best // model.K)
+        positions.append(best % model.K)
+    return torch.cat(concepts).T, torch.cat(positions).T
+
+
+def learning_scores(
+    model: SpatialConceptModel,
+    state: ParticleState,
+    weights: Tensor,
+    given: Mapping[str, Tensor],
+    truth: np.ndarray,
+    observed_candidates: list[int],
+) -> dict[str, float]:
+    """Weighted ARIs of C and i, step-by-step and padded.
+
+    Args:
+        given: the candidates' given modalities ``[A, *event]``.
+        truth: ``[A]`` the ground-truth place of each candidate (ideal C and ideal i).
+        observed_candidates: the candidate of each observation so far, in order (``N``).
+    """
+    truth_t = torch.as_tensor(truth, device=weights.device)
+    observed = torch.as_tensor(observed_candidates, device=weights.device, dtype=torch.long)
+    concepts, positions = state.concepts, state.positions  # [R, N]
+    scores = {
+        "ari_C": weighted_ari(truth_t[observed], concepts, weights),
+        "ari_i": weighted_ari(truth_t[observed], positions, weights),
+    }
+    pad_c, pad_i = predictive_assignments(model, state, given)
+    latest: dict[int, int] = {a: n for n, a in enumerate(observed_candidates)}
+    if latest:
+        cand = torch.tensor(list(latest), device=weights.device)
+        obs = torch.tensor(list(latest.values()), device=weights.device)
+        pad_c[:, cand] = concepts[:, obs]
+        pad_i[:, cand] = positions[:, obs]
+    scores["ari_C_padded"] = weighted_ari(truth_t, pad_c, weights)
+    scores["ari_i_padded"] = weighted_ari(truth_t, pad_i, weights)
+    return scores

@@ -1,0 +1,91 @@
+"""Pictures of what the robot learned: concepts on the map, position distributions, path."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Ellipse  # noqa: E402
+
+from spcoae_torch.envs import Environment  # noqa: E402
+from spcoae_torch.envs.render import draw_map, known_bounds, place_colours  # noqa: E402
+
+
+def covariance_ellipse(mean: np.ndarray, cov: np.ndarray, scale: float = 2.0, **kw) -> Ellipse:
+    """The ``scale``-sigma ellipse of a 2-D Gaussian."""
+    values, vectors = np.linalg.eigh(cov)
+    angle = np.degrees(np.arctan2(vectors[1, 1], vectors[0, 1]))
+    width, height = 2 * scale * np.sqrt(np.maximum(values[::-1], 0))
+    return Ellipse(mean, width, height, angle=angle, **kw)
+
+
+def draw_learned(
+    ax: plt.Axes,
+    env: Environment,
+    concepts: np.ndarray,
+    means: np.ndarray,
+    covariances: np.ndarray,
+    slot_concepts: np.ndarray,
+    *,
+    path: np.ndarray | None = None,
+    labels: Mapping[int, str] | None = None,
+    visited: np.ndarray | None = None,
+    title: str = "",
+) -> None:
+    """Draw one particle's learned model on the map.
+
+    Args:
+        concepts: ``[A]`` the concept of every candidate (padded); the colour of its point.
+        means, covariances: ``[K', 2]`` and ``[K', 2, 2]`` of the position distributions in use.
+        slot_concepts: ``[K']`` the concept most associated with each (the ellipse colour).
+        path: ``[P, 2]`` the robot's path so far.
+        labels: text per drawn distribution (e.g. its top words), by row of ``means``.
+        visited: ``[A]`` bool; visited candidates are drawn with a thick edge.
+    """
+    draw_map(ax, env.map)
+    colours = place_colours(
+        max(int(concepts.max(initial=0)), int(slot_concepts.max(initial=0))) + 1
+    )
+    edge = np.where(visited, 1.4, 0.3) if visited is not None else 0.3
+    ax.scatter(
+        env.candidates[:, 0],
+        env.candidates[:, 1],
+        s=26,
+        c=colours[concepts],
+        edgecolors="black",
+        linewidths=edge,
+        zorder=3,
+    )
+    for row, (mean, cov) in enumerate(zip(means, covariances, strict=True)):
+        colour = colours[slot_concepts[row]]
+        ax.add_patch(covariance_ellipse(mean, cov, fill=False, lw=2, ec=colour, zorder=4))
+        if labels and row in labels:
+            ax.annotate(
+                labels[row],
+                mean,
+                fontsize=7,
+                ha="center",
+                zorder=5,
+                bbox=dict(boxstyle="round,pad=0.2", fc="white", alpha=0.8, lw=0),
+            )
+    if path is not None and len(path) > 1:
+        ax.plot(path[:, 0], path[:, 1], "-", color="#d62728", lw=0.8, alpha=0.7, zorder=2)
+        ax.plot(*path[-1], "o", color="#d62728", ms=6, zorder=6)
+    x0, x1, y0, y1 = known_bounds(env.map)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
+def figure_grid(count: int, width: float = 5.0) -> tuple[plt.Figure, Sequence[plt.Axes]]:
+    """A row of ``count`` square panels."""
+    fig, axes = plt.subplots(1, count, figsize=(width * count, width), squeeze=False)
+    return fig, list(axes[0])

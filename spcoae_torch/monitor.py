@@ -1,0 +1,202 @@
+"""Per-step measurements of an exploration, and their TensorBoard log.
+
+:func:`measure` turns a finished :class:`~spcoae_torch.explorer.Step` into one row of
+numbers (the columns of ``steps.csv``); :class:`TensorBoardMonitor` writes each row as scalars,
+the IG over candidates as a histogram, and every few steps a picture of the map and the top-5
+words of each position distribution by PMI.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+
+from models.bag_of_words import BagOfWords
+from spcoae_torch.evaluation import learning_scores, predictive_assignments
+from spcoae_torch.explorer import Explorer, Step
+from spcoae_torch.figures import draw_learned
+from spcoae_torch.pmi import top_words
+
+COLUMNS = [
+    "step",
+    "candidate",
+    "x",
+    "y",
+    "ari_C",
+    "ari_i",
+    "ari_C_padded",
+    "ari_i_padded",
+    "travel_cells",
+    "travel_m",
+    "cumulative_cells",
+    "cumulative_m",
+    "ig_max",
+    "ig_min",
+    "ig_mean",
+    "ig_std",
+    "ess",
+    "concepts_used",
+    "positions_used",
+    "seconds_decision",
+    "seconds_update",
+    "log_evidence",
+]
+
+
+def measure(explorer: Explorer, step: Step) -> dict[str, float]:
+    """Every metric of one step (the columns of :data:`COLUMNS`)."""
+    pf, d = explorer.filter, step.decision
+    weights = pf.weights()
+    observed = [int(a) for a in explorer.history]
+    row: dict[str, Any] = {
+        "step": step.number,
+        "candidate": d.index,
+        "x": float(d.position[0]),
+        "y": float(d.position[1]),
+        **learning_scores(
+            pf.model, pf.state, weights, explorer.given_candidates, explorer.env.place_of, observed
+        ),
+        "travel_cells": d.travel_cells,
+        "travel_m": d.travel_m,
+        "cumulative_cells": explorer.state.travel_cells,
+        "cumulative_m": explorer.state.travel_m,
+    }
+    if d.information_gain is not None:
+        ig = d.information_gain[torch.as_tensor(d.allowed)].double()
+        row.update(
+            ig_max=float(ig.max()),
+            ig_min=float(ig.min()),
+            ig_mean=float(ig.mean()),
+            ig_std=float(ig.std()) if ig.numel() > 1 else 0.0,
+        )
+    else:
+        row.update(ig_max=np.nan, ig_min=np.nan, ig_mean=np.nan, ig_std=np.nan)
+    occupied = pf.occupied()
+    row.update(
+        ess=pf.effective_sample_size(),
+        concepts_used=float((weights * occupied["concepts"].to(weights)).sum()),
+        positions_used=float((weights * occupied["positions"].to(weights)).sum()),
+        seconds_decision=d.seconds,
+        seconds_update=step.seconds_update,
+        log_evidence=pf.log_evidence,
+    )
+    return row
+
+
+@dataclass
+class LearnedView:
+    """The best particle's learned model, ready to draw."""
+
+    concepts: np.ndarray  # [A] padded concept of every candidate
+    slots: list[int]  # the position distributions in use
+    means: np.ndarray  # [K', 2]
+    covariances: np.ndarray  # [K', 2, 2]
+    slot_concepts: np.ndarray  # [K'] the most associated concept of each
+    words: dict[int, list[tuple[str, float]]]  # top PMI words per slot (if words are learned)
+
+
+def learned_view(explorer: Explorer, top: int = 5) -> LearnedView:
+    """The best particle's concepts, position distributions and PMI words."""
+    pf = explorer.filter
+    best = pf.best_particle()
+    concepts, _ = predictive_assignments(pf.model, pf.state, explorer.given_candidates)
+    concepts = concepts[best].clone()
+    history = explorer.history
+    if history:
+        latest = {a: n for n, a in enumerate(history)}
+        concepts[list(latest)] = pf.state.concepts[best, list(latest.values())]
+    means = pf.posterior_means()
+    n_ci = pf.state.n_ci[best]
+    slots = torch.nonzero(n_ci.sum(0) > 0).flatten().tolist()
+    mu = means[f"{explorer.given}.mu"][best, slots].cpu().numpy()
+    sigma = means[f"{explorer.given}.Sigma"][best, slots].cpu().numpy()
+    slot_concepts = n_ci[:, slots].argmax(0).cpu().numpy()
+    words: dict[int, list[tuple[str, float]]] = {}
+    for component in pf.model.components:
+        if isinstance(component, BagOfWords) and component.vocabulary_size:
+            words = top_words(
+                means["pi"][best],
+                means["phi"][best],
+                means[f"{component.name}.W"][best],
+                component.words,
+                slots,
+                top,
+            )
+            break
+    return LearnedView(concepts.cpu().numpy(), slots, mu, sigma, slot_concepts, words)
+
+
+def learned_figure(explorer: Explorer, title: str = "") -> plt.Figure:
+    """The map with the best particle's concepts, position distributions and the path."""
+    view = learned_view(explorer)
+    labels = {
+        row: "\n".join(w for w, _ in view.words.get(k, [])[:3]) for row, k in enumerate(view.slots)
+    }
+    fig, ax = plt.subplots(figsize=(7, 7))
+    draw_learned(
+        ax,
+        explorer.env,
+        view.concepts,
+        view.means,
+        view.covariances,
+        view.slot_concepts,
+        path=np.asarray(explorer.state.path),
+        labels=labels,
+        visited=explorer.state.visited,
+        title=title,
+    )
+    fig.tight_layout()
+    return fig
+
+
+class TensorBoardMonitor:
+    """Writes each step's metrics to TensorBoard (``torch.utils.tensorboard``).
+
+    Tags: ``metrics/<column>`` scalars, ``ig/candidates`` histogram, ``map/learned`` image
+    every ``image_every`` steps, ``words/pmi`` text, and the run's hparams at the end.
+    """
+
+    def __init__(self, log_dir: Path, image_every: int = 5, purge_step: int | None = None):
+        from torch.utils.tensorboard import SummaryWriter
+
+        self.writer = SummaryWriter(log_dir=str(log_dir), purge_step=purge_step)
+        self.image_every = image_every
+
+    def record(self, explorer: Explorer, step: Step, row: dict[str, float]) -> None:
+        n = step.number
+        for key, value in row.items():
+            if key not in ("step", "candidate") and np.isfinite(value):
+                self.writer.add_scalar(f"metrics/{key}", value, n)
+        d = step.decision
+        if d.information_gain is not None:
+            ig = d.information_gain[torch.as_tensor(d.allowed)]
+            self.writer.add_histogram("ig/candidates", ig.double().cpu().numpy(), n)
+        if n % self.image_every == 0 or n == 1:
+            self.writer.add_figure("map/learned", learned_figure(explorer, f"step {n}"), n)
+            view = learned_view(explorer)
+            lines = [
+                f"- i={k}: " + ", ".join(f"{w} ({v:.2f})" for w, v in view.words[k])
+                for k in view.slots
+                if k in view.words
+            ]
+            if lines:
+                self.writer.add_text("words/pmi", "\n".join(lines), n)
+        self.writer.flush()
+
+    def finish(self, hparams: dict[str, Any], final: dict[str, float]) -> None:
+        clean = {
+            k: (v if isinstance(v, int | float | str | bool) else str(v))
+            for k, v in hparams.items()
+        }
+        metrics = {
+            f"final/{k}": float(v)
+            for k, v in final.items()
+            if isinstance(v, int | float) and np.isfinite(v)
+        }
+        self.writer.add_hparams(clean, metrics, run_name="hparams")
+        self.writer.close()

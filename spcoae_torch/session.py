@@ -1,0 +1,276 @@
+"""One exploration run from a configuration: build, explore, record, resume.
+
+This is the glue the ``spcoae explore`` command and the experiment runners share: it composes
+an environment, the paper's model, a particle filter, a planner and the explorer, and keeps
+the run's folder (:class:`~spcoae_torch.run_store.RunFolder`) up to date at every step.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from planners.registry import make_planner
+from spcoae_torch.envs import Environment, load_environment
+from spcoae_torch.errors import UserError
+from spcoae_torch.explorer import Explorer
+from spcoae_torch.factory import paper_model
+from spcoae_torch.hyperparams import Hyperparameters
+from spcoae_torch.metrics import lsr, nms
+from spcoae_torch.monitor import COLUMNS, TensorBoardMonitor, learned_figure, measure
+from spcoae_torch.observation import Observation
+from spcoae_torch.run_store import RunFolder
+from spcoae_torch.smc import ParticleFilter
+
+HYPERPARAMETERS = {
+    "experiment1": Hyperparameters.experiment1,
+    "experiment2": Hyperparameters.experiment2,
+}
+
+#: The configuration of a run and its defaults (the paper's Experiment I settings).
+DEFAULTS: dict[str, Any] = {
+    "env": "default",
+    "mode": "grid",
+    "planner": "ig-cost",
+    "ig_form": "paper",
+    "steps": None,  # None: every candidate once (no revisits) or 100 (revisits)
+    "particles": 1000,
+    "pseudo": 10,
+    "eta": 0.005,
+    "seed": 0,
+    "device": "cpu",
+    "hyper": "experiment1",
+    "revisits": False,
+    "stop_below": None,
+    "patience": 3,
+    "checkpoint_every": 1,
+    "image_every": 5,
+    "pseudo_length": 1,
+    "resampling": "multinomial",
+}
+
+
+def configure(**overrides: Any) -> dict[str, Any]:
+    """A full configuration: :data:`DEFAULTS` with ``overrides`` (unknown keys refused)."""
+    unknown = sorted(set(overrides) - set(DEFAULTS))
+    if unknown:
+        raise UserError(f"unknown run options {unknown}; known: {sorted(DEFAULTS)}")
+    config = {**DEFAULTS, **{k: v for k, v in overrides.items() if v is not None}}
+    for key in ("particles", "pseudo"):
+        if not isinstance(config[key], int) or config[key] < 1:
+            raise UserError(f"--{key} must be a positive integer, got {config[key]!r}")
+    if config["steps"] is not None and (
+        not isinstance(config["steps"], int) or config["steps"] < 1
+    ):
+        raise UserError(f"--steps must be a positive integer, got {config['steps']!r}")
+    if config["eta"] < 0:
+        raise UserError(f"--eta must be >= 0, got {config['eta']}")
+    if config["hyper"] not in HYPERPARAMETERS:
+        raise UserError(f"--hyper must be one of {sorted(HYPERPARAMETERS)}")
+    if config["device"].startswith("cuda") and not torch.cuda.is_available():
+        raise UserError("--device cuda: no CUDA device is available here")
+    return config
+
+
+def build_explorer(config: Mapping[str, Any], env: Environment | None = None) -> Explorer:
+    """The explorer a configuration describes (environment loaded unless given)."""
+    if env is None:
+        env = load_environment(config["env"], mode=config["mode"])
+    hyper = dataclasses.replace(HYPERPARAMETERS[config["hyper"]](), R=config["particles"])
+    model = paper_model(hyper, pseudo_length=config["pseudo_length"])
+    pf = ParticleFilter(
+        model,
+        hyper.R,
+        device=config["device"],
+        seed=config["seed"],
+        resampling=config["resampling"],
+        dtype=torch.float64 if config["device"] == "cpu" else torch.float32,
+    )
+    try:
+        planner = make_planner(
+            config["planner"],
+            num_pseudo=config["pseudo"],
+            form=config["ig_form"],
+            eta=config["eta"],
+        )
+    except ValueError as error:
+        raise UserError(str(error)) from None
+    return Explorer(
+        pf,
+        planner,
+        env,
+        revisits=config["revisits"],
+        stop_below=config["stop_below"],
+        patience=config["patience"],
+        seed=config["seed"] + 1,
+    )
+
+
+def total_steps(config: Mapping[str, Any], explorer: Explorer) -> int:
+    if config["steps"] is not None:
+        return int(config["steps"])
+    return 100 if config["revisits"] else explorer.env.n_candidates
+
+
+def summarise(
+    rows: list[dict[str, float]], config: Mapping[str, Any], explorer: Explorer
+) -> dict[str, Any]:
+    """``summary.json``: the final metrics, NMS and LSR, travel and time per step."""
+    last = rows[-1] if rows else {}
+    steps = len(rows)
+    seconds = [r["seconds_decision"] + r["seconds_update"] for r in rows]
+    summary = {
+        "steps": steps,
+        **{
+            k: last.get(k, float("nan")) for k in ("ari_C", "ari_i", "ari_C_padded", "ari_i_padded")
+        },
+        "nms_C": nms([r["ari_C_padded"] for r in rows]),
+        "nms_i": nms([r["ari_i_padded"] for r in rows]),
+        "lsr_C": lsr([r["ari_C_padded"] for r in rows]),
+        "lsr_i": lsr([r["ari_i_padded"] for r in rows]),
+        "travel_cells_per_step": explorer.state.travel_cells / steps if steps else 0.0,
+        "travel_m_per_step": explorer.state.travel_m / steps if steps else 0.0,
+        "travel_cells": explorer.state.travel_cells,
+        "seconds_per_step": float(np.mean(seconds)) if seconds else 0.0,
+        "planner": config["planner"],
+        "ig_form": config["ig_form"],
+        "seed": config["seed"],
+        "env": explorer.env.name,
+        "candidates": explorer.env.n_candidates,
+        "stopped_by_ig": explorer.should_stop(),
+    }
+    return summary
+
+
+def explore(
+    out: str | Path,
+    config: Mapping[str, Any] | None = None,
+    *,
+    resume: bool = False,
+    overwrite: bool = False,
+    teacher: Callable[[Environment], Any] | None = None,
+    env: Environment | None = None,
+    progress: bool = True,
+    tensorboard: bool = True,
+    on_row: Callable[[dict[str, float]], None] | None = None,
+) -> dict[str, Any]:
+    """Run (or resume) an exploration into the folder ``out``; returns the summary.
+
+    ``teacher`` makes the teacher from the environment (default: ``env.teacher()``, the
+    ground-truth words). Every observation is logged before it is learned and a checkpoint is
+    written every ``checkpoint_every`` steps. On resume, the checkpoint is loaded and the logged
+    observations after it are replayed (the decisions are recomputed and checked against the
+    log, so the teacher is never asked twice), which gives exactly the uninterrupted run.
+    """
+    folder = RunFolder(out)
+    if resume:
+        stored = folder.config()
+        config = {
+            **stored,
+            **{k: v for k, v in (config or {}).items() if k == "steps" and v is not None},
+        }
+    else:
+        config = configure(**(config or {}))
+        folder.create(config, overwrite=overwrite)
+    explorer = build_explorer(config, env)
+    teacher = teacher(explorer.env) if teacher is not None else explorer.env.teacher()
+    rows: list[dict[str, float]] = []
+    checkpoint = folder.load_checkpoint() if resume else None
+    if checkpoint is not None:
+        try:
+            explorer.load_state_dict(checkpoint["explorer"])
+            rows = list(checkpoint["rows"])
+            if hasattr(teacher, "load_state_dict") and "teacher" in checkpoint:
+                teacher.load_state_dict(checkpoint["teacher"])
+        except (ValueError, KeyError) as error:
+            raise UserError(
+                f"{folder.path / 'checkpoint.pt'} does not fit this run: {error}"
+            ) from None
+    log = folder.observations()
+    if len(log) < explorer.state.steps:
+        raise UserError(
+            f"{folder.path / 'observations.jsonl'} holds {len(log)} observations "
+            f"but the checkpoint {explorer.state.steps}"
+        )
+    folder.truncate_log(len(log))
+    monitor = (
+        TensorBoardMonitor(
+            folder.path / "tensorboard", config["image_every"], purge_step=explorer.state.steps + 1
+        )
+        if tensorboard
+        else None
+    )
+    T = total_steps(config, explorer)
+    bar = tqdm(
+        total=T,
+        initial=explorer.state.steps,
+        disable=not progress,
+        unit="step",
+        desc=f"{config['planner']} on {explorer.env.name}",
+    )
+
+    def save() -> None:
+        state = {"explorer": explorer.state_dict(), "rows": rows}
+        if hasattr(teacher, "state_dict"):
+            state["teacher"] = teacher.state_dict()
+        folder.save_checkpoint(state)
+
+    def learn(decision, observation) -> None:
+        step = explorer.tell(observation, decision)
+        row = measure(explorer, step)
+        rows.append(row)
+        if monitor is not None:
+            monitor.record(explorer, step, row)
+        if on_row is not None:
+            on_row(row)
+        if step.number % config["checkpoint_every"] == 0:
+            save()
+        bar.update(1)
+        bar.set_postfix(ARI_C=f"{row['ari_C_padded']:.2f}", travel=f"{row['cumulative_m']:.0f}m")
+
+    for record in log[explorer.state.steps :]:  # logged but not in the checkpoint: replay
+        decision = explorer.ask()
+        if decision.index != record["candidate"]:
+            raise UserError(
+                f"{folder.path / 'observations.jsonl'} step {record['step']} went "
+                f"to candidate {record['candidate']} but the replay chose "
+                f"{decision.index}: the log does not belong to this checkpoint"
+            )
+        learn(decision, Observation(record["observation"]))
+    while explorer.state.steps < T and not explorer.should_stop():
+        if not explorer.allowed().any():
+            break
+        decision = explorer.ask()
+        observation = teacher.answer(decision.index)
+        explorer.filter.model.validate(observation)
+        folder.append_observation(
+            {
+                "step": explorer.state.steps + 1,
+                "candidate": decision.index,
+                "observation": dict(observation),
+            }
+        )
+        learn(decision, observation)
+    bar.close()
+    save()
+    summary = summarise(rows, config, explorer)
+    folder.write_csv("steps.csv", rows, COLUMNS)
+    folder.write_json("summary.json", summary)
+    figure = learned_figure(
+        explorer, f"{explorer.env.name}, {config['planner']}, step {explorer.state.steps}"
+    )
+    figure.savefig(folder.path / "final.png", dpi=110)
+    plt.close(figure)
+    if monitor is not None:
+        monitor.finish(
+            {k: v for k, v in config.items() if v is not None},
+            {k: v for k, v in summary.items() if isinstance(v, int | float)},
+        )
+    return summary
