@@ -10,7 +10,6 @@ frame, rotated by the origin's yaw.
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -102,7 +101,7 @@ class OccupancyMap:
         xy = np.asarray(xy, dtype=np.float64)
         if xy.shape[-1:] != (2,):
             raise ValueError(f"world points must have shape [..., 2], got {xy.shape}")
-        local = self._to_local(xy) / self.resolution
+        local = self.to_map_frame(xy) / self.resolution
         cols = np.floor(local[..., 0] + 1e-9).astype(np.int64)
         rows = self.shape[0] - 1 - np.floor(local[..., 1] + 1e-9).astype(np.int64)
         return rows, cols
@@ -122,7 +121,7 @@ class OccupancyMap:
             [(cols + 0.5) * self.resolution, (self.shape[0] - 1 - rows + 0.5) * self.resolution],
             axis=-1,
         ).astype(np.float64)
-        return self._from_local(local)
+        return self.from_map_frame(local)
 
     def in_bounds(self, rows: Any, cols: Any) -> np.ndarray:
         """``[...]`` bool: whether each ``(row, col)`` lies on the grid."""
@@ -139,7 +138,9 @@ class OccupancyMap:
         out[inside] = self.grid[rows[inside], cols[inside]] == FREE
         return out
 
-    def _to_local(self, xy: np.ndarray) -> np.ndarray:
+    def to_map_frame(self, xy: np.ndarray) -> np.ndarray:
+        """``[..., 2]`` world points in the map frame: relative to the origin, unrotated."""
+        xy = np.asarray(xy, dtype=np.float64)
         d = xy - self.origin[:2]
         yaw = self.origin[2]
         if yaw == 0.0:
@@ -147,7 +148,9 @@ class OccupancyMap:
         c, s = math.cos(yaw), math.sin(yaw)
         return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
 
-    def _from_local(self, local: np.ndarray) -> np.ndarray:
+    def from_map_frame(self, local: np.ndarray) -> np.ndarray:
+        """``[..., 2]`` map-frame points (see :meth:`to_map_frame`) in the world."""
+        local = np.asarray(local, dtype=np.float64)
         yaw = self.origin[2]
         if yaw != 0.0:
             c, s = math.cos(yaw), math.sin(yaw)
@@ -309,7 +312,7 @@ def _read_image(path: Path, where: Path) -> tuple[np.ndarray, bool]:
             mode = image.mode
             if mode in ("I", "I;16", "I;16B", "I;16L"):
                 pixels = np.asarray(image, dtype=np.float64)
-                pixels = pixels * (255.0 / _max_value(path, pixels))
+                pixels = pixels * (255.0 / 65535.0)  # Pillow scales 16-bit maxval to 65535
                 return pixels[..., None], False
             if mode not in ("L", "LA", "RGB", "RGBA", "1", "P", "F"):
                 image = image.convert("RGBA" if "A" in mode else "RGB")
@@ -324,14 +327,6 @@ def _read_image(path: Path, where: Path) -> tuple[np.ndarray, bool]:
     if pixels.shape[0] == 0 or pixels.shape[1] == 0:
         raise MapError(f"{where}: the map image {path} is empty")
     return pixels, has_alpha
-
-
-def _max_value(path: Path, pixels: np.ndarray) -> float:
-    """The maxval of a 16-bit PGM header (Pillow keeps raw values), else 65535."""
-    head = path.read_bytes()[:256]
-    text = re.sub(rb"#[^\n]*\n", b" ", head)
-    match = re.match(rb"\s*P[25]\s+\d+\s+\d+\s+(\d+)", text)
-    return float(match.group(1)) if match else 65535.0
 
 
 def _classify(
