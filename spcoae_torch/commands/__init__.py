@@ -5,4 +5,6 @@ Each module here defines ``register(subparsers)``, which adds one subcommand who
 exit code. Add a module and list it in :data:`COMMAND_MODULES`.
 """
 
-COMMAND_MODULES: list[str] = []
+COMMAND_MODULES: list[str] = [
+    "spcoae_torch.commands.show_env",
+]
