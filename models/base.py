@@ -93,6 +93,27 @@ class Component(ABC):
         """Every pseudo-observation :meth:`sample` can return, ``[V, *event]``, or ``None``."""
         return None
 
+    def unique_slots(self, stats: Stats) -> tuple[Stats, Tensor]:
+        """The distinct slot statistics across particles, for exact deduplicated evaluation.
+
+        Returns ``(unique, inverse)``: ``unique`` holds the ``U`` distinct slots as ``U``
+        one-slot particles (every tensor ``[U, 1, ...]``, a valid ``stats`` argument of every
+        method here), and ``inverse [R, S]`` (long) maps slot ``s`` of particle ``r`` to its
+        row, so that ``log_predictive(unique, x)[..., inverse[r, s], 0]`` equals
+        ``log_predictive(stats, x)[..., r, s]`` (to rounding). Identical slots are frequent
+        (copies after resampling, label-permuted particles, empty slots), so ``U`` is often far
+        below ``R·S``. Two slots merge only when every statistic is equal; the default flattens
+        each tensor per slot and deduplicates the rows (:func:`unique_rows`).
+        """
+        tensors = list(stats.values())
+        R, S = tensors[0].shape[:2]
+        keys = torch.cat([t.reshape(R * S, -1).to(torch.float64) for t in tensors], dim=-1)
+        inverse, first = unique_rows(keys)
+        unique = {
+            key: t.reshape(R * S, *t.shape[2:])[first].unsqueeze(1) for key, t in stats.items()
+        }
+        return unique, inverse.reshape(R, S)
+
     # -- non-particle state -------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """Non-particle state (e.g. a vocabulary) needed to resume a run."""
@@ -105,3 +126,34 @@ class Component(ABC):
 def one_hot_slots(slot: Tensor, num_slots: int, dtype: torch.dtype) -> Tensor:
     """``slot [*B, R]`` (long) -> one-hot ``[*B, R, S]`` in ``dtype``."""
     return torch.nn.functional.one_hot(slot, num_slots).to(dtype)
+
+
+def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:
+    """Exact deduplication of the rows of ``keys [N, F]``: ``(inverse [N], first [U])``.
+
+    ``inverse[n]`` is the group of row ``n`` and ``first[u]`` the first row of group ``u``, so
+    ``keys[first[inverse]]`` equals ``keys``. Rows are grouped by a random projection (a 1-D
+    sort, much faster than ``torch.unique(dim=0)``), the grouping is then checked row by row,
+    and ``torch.unique(dim=0)`` is the fallback if two distinct rows ever share a projection.
+    """
+    N, F = keys.shape
+    device = keys.device
+    if N == 0:
+        empty = torch.zeros(0, dtype=torch.long, device=device)
+        return empty, empty
+    generator = torch.Generator(device=device).manual_seed(20240607)
+    direction = torch.randn(F, 1, generator=generator, device=device, dtype=keys.dtype)
+    _, inverse = torch.unique((keys @ direction).squeeze(-1), return_inverse=True)
+    first = _first_rows(inverse)
+    if not torch.equal(keys[first[inverse]], keys):
+        _, inverse = torch.unique(keys, dim=0, return_inverse=True)
+        first = _first_rows(inverse)
+    return inverse, first
+
+
+def _first_rows(inverse: Tensor) -> Tensor:
+    """``[U]`` the first index ``n`` with ``inverse[n] == u``."""
+    U = int(inverse.max()) + 1
+    positions = torch.arange(inverse.shape[0], device=inverse.device)
+    first = torch.full((U,), inverse.shape[0], device=inverse.device, dtype=torch.long)
+    return first.scatter_reduce(0, inverse, positions, reduce="amin")

@@ -1,0 +1,253 @@
+"""The planner interface: score candidate destinations, then pick the best allowed one.
+
+A planner answers one question per decision: given the current particles (their state and
+normalised weights), how useful is each of ``A`` candidate observations? The candidates fix the
+*given* modalities (for the paper, the position ``x_a`` a candidate stands for): a mapping from
+component name to a batch ``[A, *event]``. Every other component of the model is a *sampled*
+modality of the pseudo-observation (the words today; an image feature tomorrow) and is drawn
+from the model, so no planner names a modality.
+
+Planners reach the model only through :class:`~spcoae_torch.model.SpatialConceptModel` and the
+:class:`~models.base.Component` methods (``log_predictive``, ``sample``, ``update``,
+``entropy``, ``enumerate_support``, ``unique_slots``), never through a component's tensors.
+
+Selection (Algorithm 2, line 11) is the argmax of the utilities over the allowed candidates:
+the unvisited ones (Experiment I) or all of them when revisits are on (Experiment II).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from models.base import Component
+from spcoae_torch.model import SpatialConceptModel
+from spcoae_torch.particles import ParticleState
+
+#: Default bound on the number of elements of the planners' largest intermediate tensors.
+MAX_ELEMENTS = 2**22
+
+
+@dataclass(frozen=True)
+class Decision:
+    """The validated inputs of one decision, as the planners' ``_score`` receives them.
+
+    Attributes:
+        model: the composed model.
+        state: the particles (every tensor's first dim is the particle).
+        candidates: given modality name -> ``[A, *event]`` on the state's device and dtype.
+        weights: ``[R]`` normalised particle weights.
+        generator: the source of randomness (on the state's device), or ``None``.
+        travel_cost: ``[A]`` path lengths in cells from the robot (``inf``: unreachable), or
+            ``None``.
+    """
+
+    model: SpatialConceptModel
+    state: ParticleState
+    candidates: dict[str, Tensor]
+    weights: Tensor
+    generator: torch.Generator | None
+    travel_cost: Tensor | None
+
+    @property
+    def num_candidates(self) -> int:
+        return next(iter(self.candidates.values())).shape[0]
+
+    def require_generator(self, who: str) -> torch.Generator:
+        if self.generator is None:
+            raise ValueError(f"{who} draws random numbers: pass generator=torch.Generator()")
+        return self.generator
+
+    def require_travel_cost(self, who: str) -> Tensor:
+        if self.travel_cost is None:
+            raise ValueError(f"{who} needs travel_cost: a tensor [A] of path lengths in cells")
+        return self.travel_cost
+
+
+class Planner(ABC):
+    """Scores ``A`` candidates against the particle state: one utility per candidate.
+
+    Subclasses implement :meth:`_score` on validated inputs; :meth:`score` validates and
+    :meth:`select` picks the argmax over allowed candidates.
+    """
+
+    #: The name of the planner on the command line (see :mod:`planners.registry`).
+    name: str = "planner"
+
+    def score(
+        self,
+        model: SpatialConceptModel,
+        state: ParticleState,
+        candidates: Mapping[str, Any],
+        *,
+        weights: Tensor | None = None,
+        generator: torch.Generator | None = None,
+        travel_cost: Tensor | Any | None = None,
+    ) -> Tensor:
+        """Utilities ``[A]`` of the candidates (larger is better).
+
+        Args:
+            model: the composed model.
+            state: the particles.
+            candidates: given modality name -> a batch ``[A, *event]`` of encoded values (for
+                the paper ``{"position": xy [A, 2]}``); all names must be model components, all
+                batches the same ``A >= 1``; the other components are sampled.
+            weights: ``[R]`` particle weights, normalised here; ``None`` takes the state's
+                (uniform right after resampling, Algorithm 2 with ω = 1/R).
+            generator: a ``torch.Generator`` on the state's device (planners that sample need
+                it; the exact and deterministic ones do not).
+            travel_cost: ``[A]`` travel costs (A* path lengths in cells, ``inf`` if
+                unreachable), for the planners that use it.
+
+        Raises:
+            ValueError: naming the problem, for an empty candidate set, a name the model lacks,
+                a batch of the wrong event shape, non-finite values, or bad weights or costs.
+        """
+        decision = validate(model, state, candidates, weights, generator, travel_cost)
+        utilities = self._score(decision)
+        return utilities
+
+    @abstractmethod
+    def _score(self, decision: Decision) -> Tensor:
+        """Utilities ``[A]`` for validated inputs."""
+
+    def select(
+        self,
+        utilities: Tensor,
+        allowed: Tensor | None = None,
+        *,
+        generator: torch.Generator | None = None,
+    ) -> int:
+        """Index of the best allowed candidate (see :func:`select`)."""
+        return select(utilities, allowed, generator=generator)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+def select(
+    utilities: Tensor, allowed: Tensor | None = None, *, generator: torch.Generator | None = None
+) -> int:
+    """``argmax`` of ``utilities [A]`` over ``allowed [A]`` (bool; ``None``: all allowed).
+
+    Ties go to the first index, or to a uniformly drawn one of them when a ``generator`` is
+    given. Raises ``ValueError`` when no candidate is allowed, when an allowed utility is NaN,
+    or when every allowed utility is ``-inf`` (e.g. every allowed candidate is unreachable).
+    """
+    utilities = torch.as_tensor(utilities)
+    if utilities.dim() != 1 or utilities.shape[0] == 0:
+        raise ValueError(f"utilities must be a non-empty [A] tensor, got {tuple(utilities.shape)}")
+    if allowed is None:
+        allowed = torch.ones_like(utilities, dtype=torch.bool)
+    allowed = torch.as_tensor(allowed, device=utilities.device)
+    if allowed.dtype != torch.bool or allowed.shape != utilities.shape:
+        raise ValueError(
+            f"allowed must be a bool tensor of shape {tuple(utilities.shape)}, got "
+            f"{allowed.dtype} {tuple(allowed.shape)}"
+        )
+    if not bool(allowed.any()):
+        raise ValueError("no candidate is allowed (every candidate was visited?)")
+    if bool(torch.isnan(utilities[allowed]).any()):
+        raise ValueError("an allowed candidate has a NaN utility")
+    masked = torch.where(allowed, utilities, torch.full_like(utilities, -torch.inf))
+    best = masked.max()
+    if best == -torch.inf:
+        raise ValueError("every allowed candidate has utility -inf (unreachable?)")
+    ties = torch.nonzero(masked == best).flatten()
+    if generator is None or ties.numel() == 1:
+        return int(ties[0])
+    pick = torch.randint(ties.numel(), (1,), generator=generator, device=generator.device)
+    return int(ties[int(pick)])
+
+
+def validate(
+    model: SpatialConceptModel,
+    state: ParticleState,
+    candidates: Mapping[str, Any],
+    weights: Tensor | None,
+    generator: torch.Generator | None,
+    travel_cost: Tensor | Any | None,
+) -> Decision:
+    """Check and convert the inputs of :meth:`Planner.score` (``ValueError`` naming the issue)."""
+    device, dtype = state.n_ci.device, state.n_ci.dtype
+    if not isinstance(candidates, Mapping) or not candidates:
+        raise ValueError(
+            "candidates must map at least one modality name to a batch [A, *event], e.g. "
+            f"{{'position': xy}}; the model has {model.names}"
+        )
+    converted: dict[str, Tensor] = {}
+    size: int | None = None
+    for name, value in candidates.items():
+        if name not in model.names:
+            raise ValueError(f"candidates name {name!r}, not a component of {model.names}")
+        component = model.component(name)
+        try:
+            x = torch.as_tensor(value, device=device, dtype=dtype)
+        except (TypeError, ValueError, RuntimeError) as error:
+            raise ValueError(f"candidates[{name!r}] is not numeric: {error}") from error
+        if x.dim() != 1 + component.event_dim:
+            raise ValueError(
+                f"candidates[{name!r}] must be a batch [A, *event] with {component.event_dim} "
+                f"event dim(s), got shape {tuple(x.shape)}"
+            )
+        if x.shape[0] == 0:
+            raise ValueError(
+                f"empty candidate set: candidates[{name!r}] has shape {tuple(x.shape)}"
+            )
+        if size is not None and x.shape[0] != size:
+            raise ValueError(
+                f"candidate batches differ in size: {size} and {x.shape[0]} ({name!r})"
+            )
+        size = x.shape[0]
+        if not bool(torch.isfinite(x).all()):
+            raise ValueError(f"candidates[{name!r}] has non-finite values")
+        _check_event(component, x[0], name)
+        converted[name] = x
+    assert size is not None
+    R = state.num_particles
+    if weights is None:
+        w = state.normalized_weights()
+    else:
+        w = torch.as_tensor(weights, device=device, dtype=dtype)
+        if w.shape != (R,):
+            raise ValueError(f"weights must be [R] = [{R}], got shape {tuple(w.shape)}")
+        if not bool(torch.isfinite(w).all()) or bool((w < 0).any()) or not float(w.sum()) > 0:
+            raise ValueError("weights must be finite, non-negative and not all zero")
+        w = w / w.sum()
+    cost = None
+    if travel_cost is not None:
+        cost = torch.as_tensor(travel_cost, device=device, dtype=dtype)
+        if cost.shape != (size,):
+            raise ValueError(f"travel_cost must be [A] = [{size}], got shape {tuple(cost.shape)}")
+        if bool(torch.isnan(cost).any()) or bool((cost < 0).any()):
+            raise ValueError("travel_cost must be >= 0 (inf for unreachable), without NaN")
+    if generator is not None and generator.device.type != device.type:
+        raise ValueError(f"generator is on {generator.device}, the particles on {device}")
+    return Decision(model, state, converted, w, generator, cost)
+
+
+def _check_event(component: Component, row: Tensor, name: str) -> None:
+    """Raise ``ValueError`` unless ``row`` is one encoded value of ``component``.
+
+    A row its ``validate`` accepts as a raw value is fine (a position); otherwise the row must
+    be one that its ``log_predictive`` takes (an encoded bag of words); if neither, the message
+    of ``validate`` is the error.
+    """
+    try:
+        component.validate(row)
+        return
+    except ValueError as error:
+        problem = error
+    stats = component.init_stats(1, 1, device=row.device, dtype=row.dtype)
+    try:
+        out = component.log_predictive(stats, row.unsqueeze(0))
+        if out.shape == (1, 1):
+            return
+    except (RuntimeError, ValueError, IndexError):
+        pass
+    raise ValueError(f"candidates[{name!r}]: {problem}") from problem

@@ -1,0 +1,49 @@
+"""Baselines of the paper ("Comparison methods"): Random and IG min.
+
+(The travel-cost baseline, (D), is :class:`planners.travel_cost.TravelCost`.)
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from planners.base import Decision, Planner
+from planners.information_gain import InformationGain
+
+
+class Random(Planner):
+    """(C) Random: i.i.d. uniform utilities, so the argmax over the allowed candidates is
+    uniform over them."""
+
+    name = "random"
+
+    def _score(self, decision: Decision) -> Tensor:
+        generator = decision.require_generator(self.name)
+        return torch.rand(
+            decision.num_candidates,
+            generator=generator,
+            device=generator.device,
+            dtype=decision.weights.dtype,
+        )
+
+
+class IGMin(Planner):
+    """(E) IG min: the smallest information gain first, ``utility = −IG`` (any IG options).
+
+    Args:
+        **options: passed to :class:`~planners.information_gain.InformationGain`.
+    """
+
+    name = "ig-min"
+
+    def __init__(self, **options: Any) -> None:
+        self.ig = InformationGain(**options)
+
+    def __repr__(self) -> str:
+        return f"IGMin({self.ig!r})"
+
+    def _score(self, decision: Decision) -> Tensor:
+        return -self.ig._score(decision)

@@ -1,0 +1,370 @@
+"""``EntropyPlanner``: the entropy-based derivation of the same IG (Algorithm 3, Appendix B.2).
+
+IG(Z; X_a | X_n0) = H(p(Z | X_n0)) − E_{X_a} H(p(Z | X_n0, X_a)), so the best candidate is the
+one whose expected posterior entropy is smallest. For candidate ``a`` and each pseudo-observation
+``X_a^{rj} = (x_a, S^{rj})``, ``S^{rj} ~ p(S | x_a, Z^r)`` (drawn as in
+:class:`~planners.information_gain.InformationGain`), the online update (Algorithm 1, steps 1-2:
+sampling and importance weighting; no resampling, which would only add noise) runs on all ``R``
+particles and the posterior entropy is (Appendix B.2, last equation)
+
+    H(p(Z | X_n0, X_a)) ≈ H(p(C, i | ...)) + Σ_{r'} ω'_{r'} H(p(Θ | C^{r'}, i^{r'}, ...)):
+
+- the first term is the entropy of the particles' assignment distribution: the weights ``ω'``
+  summed over particles with the same history (``C_{1:n}, i_{1:n}`` and the new ``(C_a, i_a)``);
+- the second is the expected entropy of Θ from the components' closed forms (Dirichlet for π,
+  φ_l and the words' W_l; Normal-inverse-Wishart for (μ_k, Σ_k);
+  :meth:`SpatialConceptModel.parameter_entropy`).
+
+Options (defaults: Algorithm 3 as written):
+
+- ``assignment``: ``"sample"`` draws one ``(C_a, i_a)`` per particle, as the filter does;
+  ``"marginal"`` keeps every ``(l, k)`` with its probability (Rao-Blackwellised: the exact
+  entropy of the weighted mixture); ``"exclude"`` sums the new assignment out and takes the
+  entropy of the histories before it only.
+- ``parameters``: include the expected entropy of Θ (``True``) or not.
+- ``weighting``: the pseudo-observations of particle ``r`` count with ``ω_r`` (``"paper"``,
+  ``Σ_r ω_r Σ_j``) or with ``q_r ∝ ω_r p(x_a | Z^r)`` (``"bayes"``: ``x_a`` is fixed, so the
+  particles are first reweighted by it, as in the ``bayes`` IG form).
+- ``mode``: ``"sample"`` (``J`` per particle, or ``per_candidate`` from the mixture) or
+  ``"exact"``: the sampled modalities' finite support (one-word utterances: the vocabulary),
+  each value weighted by ``Σ_r v_r p(S = v | x_a, Z^r)``: ``V`` updates per candidate instead
+  of ``R J``.
+
+The utility is ``J · (H_now − H̄_a)``, where ``H̄_a`` is the weighted mean of the posterior
+entropies over the pseudo-observations (Algorithm 3's ``H_a`` divided by ``R J``): the argmax is
+Algorithm 3's argmin, and the scale is that of :class:`InformationGain` (so ``η`` trades against
+it the same way; ``normalise=True`` drops ``J``).
+
+How it relates to Algorithm 2. With ``parameters=False, assignment="exclude",
+weighting="bayes"`` the utility is exactly (in the exact mode; in expectation otherwise)
+``J [IG_conditional under q + H(ω) − H(q)]``: Algorithm 2's mutual information plus the
+entropy that ``x_a`` alone removes. Algorithm 3 as written adds two terms that Algorithm 2 does
+not have: the entropy of the new assignment ``(C_a, i_a)`` (largest where the candidate could go
+to any of several empty, label-symmetric slots) and the change in the *differential* entropy of
+Θ, which with the paper's sparse priors (β = 0.01, γ/K = 0.01) swings by tens of nats with the
+pseudo-word. On random small states the two rankings are then nearly uncorrelated (see
+``docs/planners.md``).
+
+Cost: every pseudo-observation is an ``R``-particle update, so ``A · P · R`` particle updates with
+``P = R J`` pseudo-observations per candidate (``per_candidate``: ``P`` fixed; exact mode:
+``P = V``): ``O(A P R (L + K) + A P U G)`` against Algorithm 2's ``O(A R J (U + L))``. Only the
+slot that changes is re-evaluated (entropy change of one slot per component, over the ``U``
+distinct slots) and ``k`` is marginalised given ``l`` in closed form, so one update costs
+``O(L)`` per particle, not ``O(L K G)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import torch
+from torch import Tensor
+
+from planners.base import MAX_ELEMENTS, Decision, Planner, validate
+from planners.tables import PseudoObservationTables, draw_categorical
+from spcoae_torch.model import SpatialConceptModel
+from spcoae_torch.particles import ParticleState
+
+Assignment = Literal["sample", "marginal", "exclude"]
+Weighting = Literal["paper", "bayes"]
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """Per-candidate tables, ``[R, M]`` and ``[R, M, O]`` (units, then the other index)."""
+
+    logits: Tensor  # b [R, M]: log Σ_o q̃ without the sampled modalities
+    log_other: Tensor  # log p(o | m, x_a, Z^r) [R, M, O]
+    other_entropy: Tensor  # H(o | m) [R, M]
+    other_change: Tensor  # E_{o | m} ΔH(prior + given) [R, M]
+    change: Tensor  # ΔH(prior + given) at (l, k), flattened [R, L K]
+
+
+class EntropyPlanner(Planner):
+    """Algorithm 3: utility ``J (H_now − expected posterior entropy)``, larger is better.
+
+    Args:
+        num_pseudo: ``J``, pseudo-observations per particle (``R J`` per candidate).
+        per_candidate: draw this many pseudo-observations per candidate from the predictive
+            mixture ``Σ_r v_r p(S | x_a, Z^r)`` instead of ``J`` per particle (cheaper, noisier).
+        assignment: ``"sample"`` (the filter's update), ``"marginal"`` (Rao-Blackwellised) or
+            ``"exclude"`` (the new assignment summed out).
+        parameters: include the expected entropy of Θ (Appendix B.2).
+        weighting: ``"paper"`` (``ω_r``) or ``"bayes"`` (``q_r ∝ ω_r p(x_a | Z^r)``).
+        mode: ``"sample"`` or ``"exact"`` (sum over the finite support).
+        normalise: drop the factor ``J``.
+        max_support: the largest joint support enumerated in the exact mode.
+        max_elements: bound on the elements of each intermediate tensor.
+    """
+
+    name = "entropy"
+
+    def __init__(
+        self,
+        num_pseudo: int = 10,
+        *,
+        per_candidate: int | None = None,
+        assignment: Assignment = "sample",
+        parameters: bool = True,
+        weighting: Weighting = "paper",
+        mode: Literal["sample", "exact"] = "sample",
+        normalise: bool = False,
+        max_support: int = 4096,
+        max_elements: int = MAX_ELEMENTS,
+    ) -> None:
+        if isinstance(num_pseudo, bool) or not isinstance(num_pseudo, int) or num_pseudo < 1:
+            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {num_pseudo!r}")
+        if per_candidate is not None and (
+            isinstance(per_candidate, bool)
+            or not isinstance(per_candidate, int)
+            or per_candidate < 1
+        ):
+            raise ValueError(f"per_candidate must be an int >= 1 or None, got {per_candidate!r}")
+        if assignment not in ("sample", "marginal", "exclude"):
+            raise ValueError(
+                f"assignment must be 'sample', 'marginal' or 'exclude', got {assignment!r}"
+            )
+        if weighting not in ("paper", "bayes"):
+            raise ValueError(f"weighting must be 'paper' or 'bayes', got {weighting!r}")
+        if mode not in ("sample", "exact"):
+            raise ValueError(f"mode must be 'sample' or 'exact', got {mode!r}")
+        if not (isinstance(max_support, int) and max_support >= 1):
+            raise ValueError(f"max_support must be an int >= 1, got {max_support!r}")
+        if not (isinstance(max_elements, int) and max_elements >= 1):
+            raise ValueError(f"max_elements must be an int >= 1, got {max_elements!r}")
+        self.num_pseudo, self.per_candidate = num_pseudo, per_candidate
+        self.assignment, self.parameters = assignment, bool(parameters)
+        self.weighting, self.mode = weighting, mode
+        self.normalise = bool(normalise)
+        self.max_support, self.max_elements = max_support, max_elements
+
+    def __repr__(self) -> str:
+        return (
+            f"EntropyPlanner(num_pseudo={self.num_pseudo}, per_candidate={self.per_candidate}, "
+            f"assignment={self.assignment!r}, parameters={self.parameters}, "
+            f"weighting={self.weighting!r}, mode={self.mode!r})"
+        )
+
+    def num_pseudo_observations(self, num_particles: int, support_size: int | None = None) -> int:
+        """Pseudo-observations per candidate, each an update of all ``num_particles``
+        (``support_size``: the ``V`` of the exact mode)."""
+        if self.mode == "exact":
+            if support_size is None:
+                raise ValueError("the exact mode uses one pseudo-observation per support value")
+            return support_size
+        if self.per_candidate is not None:
+            return self.per_candidate
+        return num_particles * self.num_pseudo
+
+    # -- the decision ----------------------------------------------------------------------------
+    def _score(self, decision: Decision) -> Tensor:
+        d = decision
+        tables = PseudoObservationTables(d.model, d.state, list(d.candidates))
+        context = _Context(d, tables, self.max_elements, self.parameters)
+        generator = None
+        if self.mode == "sample" or self.assignment == "sample":
+            generator = d.require_generator(self.name)
+        support = None
+        if self.mode == "exact":
+            support = tables.support(self.max_support)
+            if support is None:
+                names = [c.name for c in tables.sampled]
+                raise ValueError(
+                    f"exact mode needs a finite support of at most {self.max_support} values "
+                    f"for the sampled modalities {names}"
+                )
+        J, R = self.num_pseudo, tables.R
+        out = torch.empty(d.num_candidates, device=tables.device, dtype=tables.dtype)
+        for a in range(d.num_candidates):
+            cand = context.candidate(a)
+            log_px = torch.logsumexp(cand.logits, -1)  # log p(x_a | Z^r)
+            if self.weighting == "bayes":
+                particle_weights = torch.softmax(context.log_w + log_px, -1)
+            else:
+                particle_weights = d.weights
+            if support is not None:
+                flat, V = support
+                log_lik = tables.unit_log_likelihood(flat, V)[:, tables.unit_inverse]
+                log_p = torch.logsumexp(cand.logits + log_lik, -1) - log_px  # [V, R]
+                weights = (particle_weights * log_p.exp()).sum(-1)  # Σ_r v_r p(v | x_a, Z^r)
+            elif self.per_candidate is None:
+                assert generator is not None
+                values, _ = tables.sample(cand.logits.unsqueeze(0), None, J, generator)
+                weights = (particle_weights / J).expand(J, R).reshape(-1)  # n = j R + r
+                flat = {name: v.reshape(-1, *v.shape[3:]) for name, v in values.items()}
+            else:
+                assert generator is not None
+                P = self.per_candidate
+                rows = draw_categorical(particle_weights.log().unsqueeze(0), P, generator)[0]
+                values, _ = tables.sample(cand.logits[rows].unsqueeze(0), rows, 1, generator)
+                weights = torch.full((P,), 1.0 / P, dtype=tables.dtype, device=tables.device)
+                flat = {name: v.reshape(-1, *v.shape[3:]) for name, v in values.items()}
+            after = context.entropy_after(cand, flat, weights.shape[0], self.assignment, generator)
+            out[a] = context.entropy_now - (weights * after).sum()
+        return out if self.normalise else out * J
+
+    def entropy_after(
+        self,
+        model: SpatialConceptModel,
+        state: ParticleState,
+        candidate: Mapping[str, Any],
+        pseudo: Mapping[str, Tensor],
+        *,
+        weights: Tensor | None = None,
+        generator: torch.Generator | None = None,
+    ) -> Tensor:
+        """``H(p(Z | X_n0, X_a))`` after each given pseudo-observation: ``[N]``.
+
+        ``candidate`` holds one candidate (``[1, *event]`` per given modality) and ``pseudo``
+        the sampled modalities' values ``[N, *event]``. For checks and diagnostics.
+        """
+        d = validate(model, state, candidate, weights, generator, None)
+        if d.num_candidates != 1:
+            raise ValueError(f"entropy_after takes one candidate, got {d.num_candidates}")
+        tables = PseudoObservationTables(d.model, d.state, list(d.candidates))
+        context = _Context(d, tables, self.max_elements, self.parameters)
+        size = next(iter(pseudo.values())).shape[0] if pseudo else 1
+        if self.assignment == "sample":
+            d.require_generator("entropy_after with assignment='sample'")
+        return context.entropy_after(
+            context.candidate(0), dict(pseudo), size, self.assignment, d.generator
+        )
+
+    def current_entropy(
+        self, model: SpatialConceptModel, state: ParticleState, weights: Tensor | None = None
+    ) -> Tensor:
+        """``H(p(Z | X_n0))`` of the particles now (0-dim)."""
+        w = state.normalized_weights() if weights is None else weights / weights.sum()
+        total = grouped_entropy(history_groups(state)[None], w[None])[0]
+        if self.parameters:
+            total = total + (w * model.parameter_entropy(state.n_ci, state.stats)).sum()
+        return total
+
+
+class _Context:
+    """What one decision of :class:`EntropyPlanner` shares across candidates."""
+
+    def __init__(
+        self, d: Decision, tables: PseudoObservationTables, max_elements: int, parameters: bool
+    ) -> None:
+        self.d, self.tables, self.max_elements = d, tables, max_elements
+        self.parameters = parameters
+        state, model = d.state, d.model
+        self.log_w = d.weights.log()
+        self.groups = history_groups(state)  # [R]
+        self.entropy_now = grouped_entropy(self.groups[None], d.weights[None])[0]
+        if parameters:
+            self.h_theta = model.parameter_entropy(state.n_ci, state.stats)  # [R]
+            self.entropy_now = self.entropy_now + (d.weights * self.h_theta).sum()
+            self.prior_change = prior_entropy_change(model, state.n_ci)  # [R, L, K]
+        else:
+            self.h_theta = torch.zeros_like(d.weights)
+            self.prior_change = torch.zeros_like(state.n_ci)
+
+    def candidate(self, a: int) -> _Candidate:
+        t, d = self.tables, self.d
+        chunk = {name: x[a : a + 1] for name, x in d.candidates.items()}
+        on_c, on_i = t.given_terms(chunk)
+        base = t.log_terms(on_c, on_i, 1)[0]  # [R, L, K]
+        change = self.prior_change
+        for c in t.given if self.parameters else []:
+            delta = t.entropy_change(c, chunk[c.name])[0][t.slots[c.name].inverse]  # [R, S]
+            change = change + (delta.unsqueeze(-1) if c.attach == "C" else delta.unsqueeze(-2))
+        split = t.split_units(base)  # [R, M, O]
+        logits = torch.logsumexp(split, -1)
+        log_other = split - logits.unsqueeze(-1)
+        p_other = log_other.exp()
+        other_entropy = -torch.special.xlogy(p_other, p_other).sum(-1)
+        other_change = (p_other * t.split_units(change)).sum(-1)
+        return _Candidate(logits, log_other, other_entropy, other_change, change.flatten(-2))
+
+    def entropy_after(
+        self,
+        cand: _Candidate,
+        values: dict[str, Tensor],
+        size: int,
+        assignment: Assignment,
+        generator: torch.Generator | None,
+    ) -> Tensor:
+        """Posterior entropy after each pseudo-observation ``values[name] [N, *event]``."""
+        t, R = self.tables, self.tables.R
+        width = max(R * max(t.M, t.num_other), t.U * max(1, _numel(values, size)))
+        step = max(1, self.max_elements // width)
+        rows = torch.arange(R, device=t.device)
+        out = torch.empty(size, device=t.device, dtype=t.dtype)
+        for n0 in range(0, size, step):
+            n1 = min(size, n0 + step)
+            part = {name: v[n0:n1] for name, v in values.items()}
+            log_lik = t.unit_log_likelihood(part, n1 - n0)[:, t.unit_inverse]  # [N_c, R, M]
+            if self.parameters:  # ΔH of the sampled modalities' slot: [N_c, R, M]
+                delta = t.unit_sum(
+                    {c.name: t.entropy_change(c, part[c.name]) for c in t.sampled}, n1 - n0
+                )[:, t.unit_inverse]
+            else:
+                delta = torch.zeros_like(log_lik)
+            logit = cand.logits + log_lik  # log Σ_o q̃_{r'}(m, o): [N_c, R, M]
+            log_z = torch.logsumexp(logit, -1)  # log of the incremental weight
+            w_new = torch.softmax(self.log_w + log_z, -1)  # ω' [N_c, R]
+            if assignment == "exclude":
+                q = torch.softmax(logit, -1)
+                h_assign = grouped_entropy(self.groups.expand(n1 - n0, R), w_new)
+                theta = self.h_theta + (q * (cand.other_change + delta)).sum(-1)
+            elif assignment == "marginal":
+                q = torch.softmax(logit, -1)
+                h_q = -torch.special.xlogy(q, q).sum(-1) + (q * cand.other_entropy).sum(-1)
+                h_assign = grouped_entropy(self.groups.expand(n1 - n0, R), w_new)
+                h_assign = h_assign + (w_new * h_q).sum(-1)
+                theta = self.h_theta + (q * (cand.other_change + delta)).sum(-1)
+            else:
+                assert generator is not None
+                m = draw_categorical(logit, 1, generator)[..., 0]  # [N_c, R]
+                o = draw_categorical(cand.log_other[rows, m], 1, generator)[..., 0]
+                lk = t.lk_index(m, o)
+                keys = self.groups * (t.L * t.K) + lk
+                h_assign = grouped_entropy(keys, w_new)
+                theta = (
+                    self.h_theta
+                    + cand.change[rows, lk]
+                    + delta.gather(-1, m.unsqueeze(-1)).squeeze(-1)
+                )
+            out[n0:n1] = h_assign + (w_new * theta).sum(-1)
+        return out
+
+
+def _numel(values: dict[str, Tensor], size: int) -> int:
+    return sum(v[0].numel() for v in values.values()) if size and values else 1
+
+
+def history_groups(state: ParticleState) -> Tensor:
+    """``[R]`` ids of the distinct histories ``(C_1:n, i_1:n)`` of the particles."""
+    R = state.num_particles
+    if state.num_observations == 0:
+        return torch.zeros(R, dtype=torch.long, device=state.n_ci.device)
+    history = torch.cat([state.concepts, state.positions], dim=1)
+    return torch.unique(history, dim=0, return_inverse=True)[1]
+
+
+def grouped_entropy(keys: Tensor, weights: Tensor) -> Tensor:
+    """``−Σ_g W_g log W_g`` with ``W_g`` the sum of ``weights [N, R]`` over equal ``keys``."""
+    sorted_keys, order = keys.sort(-1)
+    w = weights.gather(-1, order)
+    new = torch.ones_like(sorted_keys, dtype=torch.bool)
+    new[:, 1:] = sorted_keys[:, 1:] != sorted_keys[:, :-1]
+    segment = new.long().cumsum(-1) - 1
+    total = torch.zeros_like(w).scatter_add_(-1, segment, w)
+    return -torch.special.xlogy(total, total).sum(-1)
+
+
+def prior_entropy_change(model: SpatialConceptModel, n_ci: Tensor) -> Tensor:
+    """``H[π, φ | t + e_lk] − H[π, φ | t]`` for every ``(l, k)``: ``[R, L, K]``.
+
+    Evaluated on the distinct count tables only (``Û (L K)²`` Dirichlet entropies).
+    """
+    R, L, K = n_ci.shape
+    unique, inverse = torch.unique(n_ci.reshape(R, L * K), dim=0, return_inverse=True)
+    eye = torch.eye(L * K, device=n_ci.device, dtype=n_ci.dtype)
+    after = model.prior.entropy((unique[:, None, :] + eye).reshape(-1, L * K, L, K))
+    before = model.prior.entropy(unique.reshape(-1, L, K))
+    return (after - before.unsqueeze(-1))[inverse].reshape(R, L, K)

@@ -1,0 +1,245 @@
+"""``InformationGain``: SpCoAE's destination utility (Algorithm 2, Eq. draw_Z_X_a).
+
+For candidate ``a`` with the given modalities ``x_a`` fixed, each particle ``r`` (weight
+``ω_r``) draws ``J`` pseudo-observations ``S^{rj} ~ p(S | x_a, Z^r)`` (paper, Eq. draw_Z_X_a and
+the sampling line after Eq. p_Xa) and
+
+    IG_a = Σ_r Σ_j v_r log [ f_r(S^{rj}) / Σ_{r'} u_{r'} f_{r'}(S^{rj}) ]
+
+with three readings of the ratio, chosen by ``form`` (``--ig-form``):
+
+=============== ============================ ============================ ====================
+form            weights ``v_r``               ``f_r(S)``                  denominator ``u``
+=============== ============================ ============================ ====================
+``paper``       ``ω_r``                      ``p(x_a, S | Z^r)`` (p_Xa)   ``ω``
+``conditional`` ``ω_r``                      ``p(S | x_a, Z^r)``          ``ω``
+``bayes``       ``q_r ∝ ω_r p(x_a | Z^r)``   ``p(x_a, S | Z^r)``          ``ω``
+=============== ============================ ============================ ====================
+
+Their limits (``R -> ∞``, expectation over the draws), per pseudo-observation:
+
+- ``conditional``: the mutual information ``I(Z; S | x_a)`` under the joint
+  ``ω_r p(S | x_a, Z^r)``: never negative (the lab's public code computes this one);
+- ``bayes``: the expected KL of Eq. KL_max with ``x_a`` fixed,
+  ``E_{S | x_a} KL(p(Z | x_a, S) || p(Z))``, equal to ``conditional`` under ``q`` plus
+  ``KL(q || ω)``: it also values what the position alone reveals; never negative;
+- ``paper``: Eq. draw_Z_X_a literally, equal to ``conditional`` under ``q`` minus ``KL(ω || q)``
+  in expectation over ``ω``: negative where the particles disagree about the density of
+  ``x_a`` itself more than about the words heard there.
+
+Scale: the sum over ``j`` is kept (not an average), as in Algorithm 2, because the paper's
+``η = 0.005`` per cell is traded against it (``WithTravelCost``); ``normalise=True`` divides by
+``J`` (nats per pseudo-observation).
+
+Modes: ``sample`` draws the pseudo-observations; ``exact`` sums over the finite support of the
+sampled modalities (the vocabulary, for one-word utterances) instead: the expectation of the
+``sample`` estimate given the particles, without its Monte Carlo error. In ``sample`` mode with
+``sampler="auto"`` a finite support is used too, to *draw* the ``J`` pseudo-observations from the
+exact ``p(S | x_a, Z^r)`` (the same law as the components' ``sample``, far cheaper);
+``sampler="component"`` always draws through ``Component.sample``.
+
+Cost (sample mode, through ``Component.sample``): ``A R J`` pseudo-observations, each evaluated
+against the ``U`` distinct slot tables of the sampled modalities (``U <= R M``, ``M = L`` for
+words, see :mod:`planners.tables`): ``O(A R J (U + M + E))`` with ``E`` the elements of one
+pseudo-observation (``G`` for a bag of words) plus ``O(A R L K)`` for the mixture weights. Exact
+or support-drawn: ``O(A R V M)`` with ``V`` the support size. Memory: chunks over candidates and
+particles keep every intermediate under ``max_elements`` elements (or one candidate's
+``[R, L, K]`` if larger); a component's ``log_predictive`` may allocate more internally (the
+Pólya word predictive allocates ``[N, U, G]``).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import torch
+from torch import Tensor
+
+from planners.base import MAX_ELEMENTS, Decision, Planner
+from planners.tables import PseudoObservationTables, draw_categorical, log_matvec
+
+Form = Literal["paper", "conditional", "bayes"]
+Mode = Literal["sample", "exact"]
+Sampler = Literal["auto", "component", "support"]
+
+FORMS: tuple[str, ...] = ("paper", "conditional", "bayes")
+
+
+class InformationGain(Planner):
+    """IG of each candidate (Algorithm 2, line 9; Eq. draw_Z_X_a), larger is better.
+
+    Args:
+        form: ``"paper"`` (default), ``"conditional"`` or ``"bayes"`` (module docstring).
+        num_pseudo: ``J``, pseudo-observations per particle and candidate (10 in the paper).
+        mode: ``"sample"`` (Algorithm 2) or ``"exact"`` (sum over the finite support).
+        normalise: divide by ``J`` (nats per pseudo-observation) instead of the paper's sum.
+        sampler: in ``sample`` mode, ``"auto"`` draws from the finite support when there is one
+            of at most ``max_support`` values, ``"component"`` always uses ``Component.sample``,
+            ``"support"`` requires the support.
+        max_support: the largest joint support enumerated.
+        max_elements: bound on the elements of each intermediate tensor (chunking).
+
+    The number of words of a pseudo-utterance is the sampled component's own parameter
+    (``BagOfWords(pseudo_length=1)`` in Experiment I, ``"observed"`` in Experiment II).
+    """
+
+    name = "ig"
+
+    def __init__(
+        self,
+        form: Form = "paper",
+        num_pseudo: int = 10,
+        *,
+        mode: Mode = "sample",
+        normalise: bool = False,
+        sampler: Sampler = "auto",
+        max_support: int = 4096,
+        max_elements: int = MAX_ELEMENTS,
+    ) -> None:
+        if form not in FORMS:
+            raise ValueError(f"form must be one of {FORMS}, got {form!r}")
+        if isinstance(num_pseudo, bool) or not isinstance(num_pseudo, int) or num_pseudo < 1:
+            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {num_pseudo!r}")
+        if mode not in ("sample", "exact"):
+            raise ValueError(f"mode must be 'sample' or 'exact', got {mode!r}")
+        if sampler not in ("auto", "component", "support"):
+            raise ValueError(f"sampler must be 'auto', 'component' or 'support', got {sampler!r}")
+        if not (isinstance(max_support, int) and max_support >= 1):
+            raise ValueError(f"max_support must be an int >= 1, got {max_support!r}")
+        if not (isinstance(max_elements, int) and max_elements >= 1):
+            raise ValueError(f"max_elements must be an int >= 1, got {max_elements!r}")
+        self.form, self.num_pseudo, self.mode = form, num_pseudo, mode
+        self.normalise, self.sampler = bool(normalise), sampler
+        self.max_support, self.max_elements = max_support, max_elements
+
+    def __repr__(self) -> str:
+        return (
+            f"InformationGain(form={self.form!r}, num_pseudo={self.num_pseudo}, "
+            f"mode={self.mode!r}, normalise={self.normalise})"
+        )
+
+    def _score(self, decision: Decision) -> Tensor:
+        d = decision
+        tables = PseudoObservationTables(d.model, d.state, list(d.candidates))
+        R, M, U, J = tables.R, tables.M, tables.U, self.num_pseudo
+        A = d.num_candidates
+        support = None
+        if self.mode == "exact" or self.sampler != "component":
+            support = tables.support(self.max_support)
+            if support is None and (self.mode == "exact" or self.sampler == "support"):
+                names = [c.name for c in tables.sampled]
+                raise ValueError(
+                    f"{self.mode} mode needs a finite support of at most {self.max_support} "
+                    f"values for the sampled modalities {names} (a bag of words has one only "
+                    "with pseudo_length=1)"
+                )
+        generator = None if self.mode == "exact" else d.require_generator("sampling IG")
+        budget = self.max_elements
+        lk = tables.L * tables.K if tables.units in ("Ci", "none") else max(tables.L, tables.K)
+        if support is not None:
+            values, V = support
+            log_lik = tables.unit_log_likelihood(values, V)  # [V, U]
+            width = max(V, M, J, lk)
+            a_chunk = max(1, min(A, budget // (R * width)))
+            r_block = max(1, min(R, budget // (V * M), budget // (a_chunk * width)))
+        else:
+            assert generator is not None
+            width = max(U, M, tables.event_numel(generator))
+            a_chunk = max(1, min(A, budget // (R * J * width)))
+            r_block = max(1, min(R, budget // (a_chunk * J * width)))
+        log_w = d.weights.log()
+        out = torch.empty(A, device=tables.device, dtype=tables.dtype)
+        for a0 in range(0, A, a_chunk):
+            a1 = min(A, a0 + a_chunk)
+            chunk = {name: x[a0:a1] for name, x in d.candidates.items()}
+            on_c, on_i = tables.given_terms(chunk)
+            logits = tables.mixture_logits(on_c, on_i, a1 - a0)  # b [A_c, R, M]
+            log_px = torch.logsumexp(logits, -1)  # log p(x_a | Z^r) [A_c, R]
+            coef = logits - log_px.unsqueeze(-1) if self.form == "conditional" else logits
+            if self.form == "bayes":
+                outer = torch.softmax(log_w + log_px, -1)  # q_r ∝ ω_r p(x_a | Z^r)
+            else:
+                outer = d.weights.expand(a1 - a0, R)
+            log_c = tables.unit_logsumexp(log_w[:, None] + coef)  # [A_c, U]
+            if support is not None:
+                out[a0:a1] = self._support_chunk(
+                    tables, log_lik, coef, log_px, outer, log_c, generator, r_block
+                )
+            else:
+                assert generator is not None
+                out[a0:a1] = self._sample_chunk(tables, coef, outer, log_c, generator, r_block)
+        return out if self.normalise else out * J
+
+    def _support_chunk(
+        self,
+        tables: PseudoObservationTables,
+        log_lik: Tensor,
+        coef: Tensor,
+        log_px: Tensor,
+        outer: Tensor,
+        log_c: Tensor,
+        generator: torch.Generator | None,
+        r_block: int,
+    ) -> Tensor:
+        """Per-observation IG of a chunk of candidates by summing over (or drawing from) the
+        support: ``log_lik [V, U]``, ``coef [A_c, R, M]`` -> ``[A_c]``."""
+        A_c, R, _ = coef.shape
+        den = log_matvec(log_lik.expand(A_c, -1, -1), log_c)  # log Σ_r' u_r' f_r'(v): [A_c, V]
+        total = torch.zeros(A_c, device=coef.device, dtype=coef.dtype)
+        for r0 in range(0, R, r_block):
+            r1 = min(R, r0 + r_block)
+            table = log_lik[:, tables.unit_inverse[r0:r1]]  # log p(v | m, Z^r): [V, R_b, M]
+            t_max = table.amax(-1)  # [V, R_b]
+            block = coef[:, r0:r1]
+            c_max = block.amax(-1, keepdim=True)
+            product = torch.einsum(
+                "arm,vrm->arv", (block - c_max).exp(), (table - t_max.unsqueeze(-1)).exp()
+            )
+            num = product.log() + c_max + t_max.T  # log f_r(v): [A_c, R_b, V]
+            if not bool(torch.isfinite(num).all()):
+                exact = torch.logsumexp(block.unsqueeze(2) + table.permute(1, 0, 2), -1)
+                num = torch.where(torch.isfinite(num), num, exact)
+            if self.form == "conditional":
+                log_p = num
+            else:
+                log_p = num - log_px[:, r0:r1, None]  # log p(v | x_a, Z^r)
+            ratio = num - den.unsqueeze(1)
+            if self.mode == "exact":
+                p = log_p.exp()
+                per = torch.where(p > 0, p * ratio, torch.zeros_like(p)).sum(-1)
+            else:
+                assert generator is not None
+                drawn = draw_categorical(log_p, self.num_pseudo, generator)  # [A_c, R_b, J]
+                per = ratio.gather(-1, drawn).mean(-1)
+            total = total + (per * outer[:, r0:r1]).sum(-1)
+        return total
+
+    def _sample_chunk(
+        self,
+        tables: PseudoObservationTables,
+        coef: Tensor,
+        outer: Tensor,
+        log_c: Tensor,
+        generator: torch.Generator,
+        r_block: int,
+    ) -> Tensor:
+        """Per-observation IG of a chunk of candidates from ``J`` drawn pseudo-observations
+        per particle (through ``Component.sample``): ``coef [A_c, R, M]`` -> ``[A_c]``."""
+        A_c, R, M = coef.shape
+        J, U = self.num_pseudo, tables.U
+        total = torch.zeros(A_c, device=coef.device, dtype=coef.dtype)
+        for r0 in range(0, R, r_block):
+            r1 = min(R, r0 + r_block)
+            R_b = r1 - r0
+            rows = None if R_b == R else torch.arange(r0, r1, device=coef.device)
+            block = coef[:, r0:r1]
+            values, _ = tables.sample(block, rows, J, generator)  # [A_c, J, R_b, *event]
+            N = A_c * J * R_b
+            flat = {name: v.reshape(N, *v.shape[3:]) for name, v in values.items()}
+            log_lik = tables.unit_log_likelihood(flat, N).reshape(A_c, J * R_b, U)
+            den = log_matvec(log_lik, log_c).reshape(A_c, J, R_b)
+            index = tables.unit_inverse[r0:r1].expand(A_c, J, R_b, M)
+            own = log_lik.reshape(A_c, J, R_b, U).gather(-1, index)  # log p(S | m, Z^r)
+            num = torch.logsumexp(block.unsqueeze(1) + own, -1)  # log f_r(S): [A_c, J, R_b]
+            total = total + ((num - den).mean(1) * outer[:, r0:r1]).sum(-1)
+        return total

@@ -1,0 +1,129 @@
+"""The planners never name a modality: a toy component defined only in the tests is sampled
+(on C beside the words, or on i, which makes the units the pairs (l, k)) with no planner edit,
+and ``Component.unique_slots`` deduplicates exactly."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from planner_reference import DTYPE, WORDS, Flag, brute_force_ig, filtered_state, tiny_model
+
+from planners import EntropyPlanner, InformationGain
+from planners.tables import PseudoObservationTables
+
+
+def state_with_flag(attach: str, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    model = tiny_model(extra=[Flag("door", attach)])
+    observations = []
+    for _ in range(7):
+        room = int(rng.integers(3))
+        observations.append(
+            {
+                "position": (np.array([[-2, 0], [2, 0], [0, 2]])[room] + rng.normal(0, 0.5, 2))
+                .astype(float)
+                .tolist(),
+                "words": [WORDS[room]],
+                "door": int(rng.random() < (0.9 if room == 1 else 0.2)),
+            }
+        )
+    state = filtered_state(model, observations, 400, seed)
+    candidates = torch.tensor(rng.uniform(-3, 3, size=(6, 2)), dtype=DTYPE)
+    return model, state, candidates
+
+
+@pytest.mark.parametrize("attach, units", [("C", "C"), ("i", "Ci")])
+def test_units_follow_the_attachments(attach, units):
+    model, state, _ = state_with_flag(attach)
+    tables = PseudoObservationTables(model, state, ["position"])
+    assert tables.units == units
+    assert tables.U <= state.num_particles * tables.M
+
+
+@pytest.mark.parametrize("attach", ["C", "i"])
+@pytest.mark.parametrize("form", ["paper", "conditional", "bayes"])
+def test_exact_mode_with_a_third_modality_matches_brute_force(attach, form):
+    model, state, candidates = state_with_flag(attach)
+    value = InformationGain(form, mode="exact", normalise=True).score(
+        model, state, {"position": candidates}
+    )
+    reference = [brute_force_ig(model, state, {"position": x}, form) for x in candidates]
+    torch.testing.assert_close(value, torch.tensor(reference, dtype=DTYPE), rtol=1e-9, atol=1e-12)
+
+
+@pytest.mark.parametrize("attach", ["C", "i"])
+def test_component_sampling_with_a_third_modality_agrees_with_exact(attach):
+    model, state, candidates = state_with_flag(attach, seed=1)
+    cand = {"position": candidates}
+    exact = InformationGain("paper", mode="exact", normalise=True).score(model, state, cand)
+    planner = InformationGain("paper", 40, sampler="component", normalise=True)
+    draws = torch.stack(
+        [
+            planner.score(model, state, cand, generator=torch.Generator().manual_seed(s))
+            for s in range(10)
+        ]
+    )
+    z = (draws.mean(0) - exact) / (draws.std(0) / 10**0.5)
+    assert (z.abs() < 3).all(), z
+
+
+def test_the_entropy_planner_takes_the_third_modality():
+    model, state, candidates = state_with_flag("i")
+    utilities = EntropyPlanner(2).score(
+        model, state, {"position": candidates}, generator=torch.Generator().manual_seed(0)
+    )
+    assert utilities.shape == (6,) and torch.isfinite(utilities).all()
+
+
+def test_unique_slots_is_exact_and_merges_copies():
+    model, state, _ = state_with_flag("C")
+    for component in model.components:
+        stats = state.stats[component.name]
+        unique, inverse = component.unique_slots(stats)
+        R, S = inverse.shape
+        # every slot's statistics are those of its representative
+        for key, t in stats.items():
+            torch.testing.assert_close(
+                unique[key][inverse.flatten(), 0], t.reshape(R * S, *t.shape[2:])
+            )
+        # distinct representatives
+        flat = torch.cat([t.reshape(t.shape[0], -1) for t in unique.values()], -1)
+        assert torch.unique(flat, dim=0).shape[0] == flat.shape[0]
+        assert flat.shape[0] < R * S  # resampled copies and empty slots merge
+
+
+@pytest.mark.parametrize(
+    "attach, given, units",
+    [("C", ["position", "door"], "C"), ("i", ["position", "words"], "i")],
+)
+def test_given_modalities_on_either_index(attach, given, units):
+    """A given modality on C (the door flag given, the words sampled), and sampled units on i
+    (the words given, the flag on i sampled): exact mode against brute force."""
+    model, state, candidates = state_with_flag(attach, seed=2)
+    batch = {"position": candidates}
+    if "door" in given:
+        batch["door"] = torch.tensor([1.0, 0.0, 1.0, 0.0, 1.0, 0.0], dtype=DTYPE)
+    else:
+        batch["words"] = torch.eye(3, dtype=DTYPE)[[0, 1, 2, 0, 1, 2]]
+    assert PseudoObservationTables(model, state, given).units == units
+    for form in ("paper", "conditional", "bayes"):
+        value = InformationGain(form, mode="exact", normalise=True).score(model, state, batch)
+        reference = [
+            brute_force_ig(model, state, {name: x[a] for name, x in batch.items()}, form)
+            for a in range(6)
+        ]
+        torch.testing.assert_close(
+            value, torch.tensor(reference, dtype=DTYPE), rtol=1e-9, atol=1e-12
+        )
+
+
+def test_unique_rows_survives_a_projection_collision():
+    """Rows that differ below the rounding of their projection are still told apart."""
+    from models.base import unique_rows
+
+    keys = torch.tensor([[1e17, 1.0], [1e17, 2.0], [1e17, 1.0], [0.0, 0.0]], dtype=DTYPE)
+    inverse, first = unique_rows(keys)
+    assert first.shape[0] == 3
+    assert inverse[0] == inverse[2] != inverse[1]
+    torch.testing.assert_close(keys[first[inverse]], keys, rtol=0, atol=0)
