@@ -66,3 +66,11 @@ def make_planner(name: str, **options: Any) -> Planner:
         assert eta is not None
         planner = WithTravelCost(planner, eta=eta)
     return planner
+
+
+def planner_options(name: str) -> list[str]:
+    """The option names :func:`make_planner` accepts for ``name`` (``eta`` for ``-cost``)."""
+    if name not in _BASE:
+        raise ValueError(f"unknown planner {name!r}; choose one of {PLANNERS}")
+    factory, with_cost = _BASE[name]
+    return _accepted(factory) + (["eta"] if with_cost else [])
