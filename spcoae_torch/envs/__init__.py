@@ -6,8 +6,10 @@
   one Dijkstra search, paths by networkx A*.
 - :class:`Environment` and :class:`Teacher`: candidates with their ground-truth places and the
   words a person says there.
-- :func:`load_environment`: ``default``, ``default:SEED``, a ROS map YAML, a SIGVerse home.
-- :func:`generate_home` / :func:`generate_office`: seeded procedural layouts.
+- :func:`load_environment`: ``default``, ``default:SEED``, ``flat6[:SEED]``, ``office[:SEED]``,
+  a ROS map YAML, a SIGVerse home.
+- :func:`generate_home` / :func:`generate_flat6` / :func:`generate_office`: seeded procedural
+  layouts (``generate_flat6``: the six-area flat of Experiment II).
 """
 
 from spcoae_torch.envs.candidates import (
@@ -19,7 +21,12 @@ from spcoae_torch.envs.candidates import (
 )
 from spcoae_torch.envs.environment import Environment, EnvironmentWarning, unique_names
 from spcoae_torch.envs.errors import DatasetError, EnvError, LabelsError, MapError
-from spcoae_torch.envs.generator import GeneratedHome, generate_home, generate_office
+from spcoae_torch.envs.generator import (
+    GeneratedHome,
+    generate_flat6,
+    generate_home,
+    generate_office,
+)
 from spcoae_torch.envs.labels import PlaceLabels, load_labels, save_labels
 from spcoae_torch.envs.loader import SPEC_HELP, load_environment
 from spcoae_torch.envs.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyMap
@@ -48,6 +55,7 @@ __all__ = [
     "Teacher",
     "TravelGraph",
     "clearance_map",
+    "generate_flat6",
     "generate_home",
     "generate_office",
     "home_folders",

@@ -11,6 +11,10 @@ that the candidate rule (0.8 m lattice, 0.5 m clearance) leaves it at least one 
 layout that fails a check is redrawn from the next sub-seed, so a seed always gives the same
 home.
 
+:func:`generate_flat6` makes the six-area flat of the paper's Experiment II (about 74 m², six
+areas, about 50 candidates): walled bathroom, toilet and bedroom along one end, and an
+open-plan kitchen, dining room and living room with no walls between them.
+
 :func:`generate_office` makes larger floors for scaling benchmarks: wings of offices on both
 sides of a corridor, joined by a spine corridor with a lobby (50 rooms by default).
 """
@@ -48,6 +52,12 @@ _SMALL = ("toilet", "washroom", "bathroom", "storeroom")
 _BASE_KINDS = ("entrance", "corridor", "living_room", "kitchen", "bedroom", "toilet")
 _EXTRA_KINDS = ("bathroom", "dining_room", "bedroom", "washroom", "bedroom", "storeroom")
 MIN_ROOM_WIDTH = 2.1
+#: Footprints (m²) the six-area flat aims at and accepts (the paper's room: 8 m x 9.4 m).
+FLAT6_AREA_TARGET = (72.0, 76.0)
+FLAT6_AREA_RANGE = (70.0, 78.0)
+#: Candidates (0.8 m lattice, 0.5 m clearance) a six-area flat must have
+#: (the paper's room had 53); a draw outside is redrawn, like one that fails another check.
+FLAT6_CANDIDATES = (46, 58)
 WALL_THICKNESS = 0.1
 _MAX_ATTEMPTS = 100
 
@@ -64,12 +74,14 @@ class _Rect:
 
 @dataclass
 class _Layout:
-    """Rooms as rectangles tiling a footprint, doors between them, furniture inside."""
+    """Rooms as rectangles tiling a footprint, doors between them, furniture inside; rooms in
+    ``open`` pairs share no wall (areas of one open-plan space)."""
 
     kinds: list[str] = field(default_factory=list)
     rects: list[_Rect] = field(default_factory=list)
     doors: list[tuple[int, int, float]] = field(default_factory=list)  # (room, room, width m)
     furniture: list[tuple[int, _Rect]] = field(default_factory=list)
+    open: list[tuple[int, int]] = field(default_factory=list)
 
     def add(self, kind: str, rect: _Rect) -> int:
         self.kinds.append(kind)
@@ -82,7 +94,7 @@ class GeneratedHome:
     """A generated layout.
 
     Attributes:
-        name: ``default:SEED`` or ``office:SEED``.
+        name: ``default:SEED``, ``flat6:SEED`` or ``office:SEED``.
         seed: the seed it was drawn from.
         map: the occupancy map (walls and furniture occupied, outside unknown).
         labels: ``[H, W]`` int16, the room of each free cell, -1 elsewhere.
@@ -201,6 +213,44 @@ def generate_office(
     return _generate(f"office:{seed}", seed, draw, resolution, area_range=None)
 
 
+def generate_flat6(
+    seed: int = 0, resolution: float = 0.05, furniture: bool = True
+) -> GeneratedHome:
+    """A seeded six-area flat like the paper's real room of Experiment II (about 8 m x 9.4 m,
+    74 m², six areas, 53 candidates): a band of walled private rooms (bathroom, toilet,
+    bedroom, each with a door) along one end, and an open-plan space (kitchen and dining room
+    side by side, the living room across the other end) with no walls between its areas.
+    Every area is at least 2.1 m across, so the candidate rule leaves each one a candidate. A
+    furnished flat has 46 to 58 candidates at the 0.8 m lattice and 0.5 m clearance (about 51
+    on average; a draw outside that range is redrawn); an empty one has about 60.
+
+    Args:
+        seed: the seed; the same seed gives the same flat.
+        resolution: metres per cell, 0.02 to 0.15 (the doors need at least three cells of
+            wall on each side).
+        furniture: a bed, a bathtub, a toilet bowl, a kitchen counter, a dining table, and in
+            the living room a sofa, a low table and a TV stand.
+
+    Raises:
+        EnvError: for arguments out of range.
+    """
+    _check_resolution(resolution)
+    if resolution > 0.15:
+        raise EnvError(f"a six-area flat needs a resolution of at most 0.15 m, got {resolution}")
+
+    def draw(rng: np.random.Generator) -> tuple[_Layout, float]:
+        return _flat6_layout(rng, resolution, furniture)
+
+    return _generate(
+        f"flat6:{seed}",
+        seed,
+        draw,
+        resolution,
+        area_range=FLAT6_AREA_RANGE,
+        candidates_range=FLAT6_CANDIDATES if furniture else None,
+    )
+
+
 # ---------------------------------------------------------------------- layouts
 def _home_layout(
     rng: np.random.Generator, n_rooms: int, res: float, furniture: bool
@@ -258,6 +308,71 @@ def _home_layout(
             for i in ids:
                 _furnish(layout, rng, i, outer_top, res)
     return layout, n_len * (d_pub + d_hall + d_pri) * res * res
+
+
+def _flat6_layout(rng: np.random.Generator, res: float, furniture: bool) -> tuple[_Layout, float]:
+    """The six-area flat (see :func:`generate_flat6`), rows from the private band down."""
+    width = rng.uniform(7.6, 8.4)
+    depth = rng.uniform(*FLAT6_AREA_TARGET) / width
+    d_private = rng.uniform(2.8, 3.2)
+    d_kitchen = rng.uniform(2.6, 3.0)
+    w_bath = rng.uniform(2.2, 2.6)
+    w_toilet = rng.uniform(MIN_ROOM_WIDTH, 2.3)
+    w_kitchen = rng.uniform(3.2, 3.8)
+    cells = _Cells(res)
+    n_w, n_d = cells(width), cells(depth)
+    r_open, r_living = cells(d_private), cells(d_private + d_kitchen)
+    c_toilet, c_bed, c_dining = cells(w_bath), cells(w_bath + w_toilet), cells(w_kitchen)
+    layout = _Layout()
+    bath = layout.add("bathroom", _Rect(0, r_open, 0, c_toilet))
+    toilet = layout.add("toilet", _Rect(0, r_open, c_toilet, c_bed))
+    bed = layout.add("bedroom", _Rect(0, r_open, c_bed, n_w))
+    kitchen = layout.add("kitchen", _Rect(r_open, r_living, 0, c_dining))
+    dining = layout.add("dining_room", _Rect(r_open, r_living, c_dining, n_w))
+    living = layout.add("living_room", _Rect(r_living, n_d, 0, n_w))
+    layout.open += [(kitchen, dining), (kitchen, living), (dining, living)]
+    for room in (bath, toilet, bed):
+        onto = max(
+            (kitchen, dining), key=lambda o: _overlap(layout.rects[room], layout.rects[o])[1]
+        )
+        layout.doors.append((room, onto, rng.uniform(0.8, 0.9)))
+    if furniture:
+        _furnish_flat6(layout, rng, cells, (bath, toilet, bed, kitchen, dining, living))
+    return layout, n_w * n_d * res * res
+
+
+def _furnish_flat6(
+    layout: _Layout, rng: np.random.Generator, cells: _Cells, rooms: Sequence[int]
+) -> None:
+    """Furniture of the six-area flat, clear of its doors (which lie in the private band's
+    wall): everything stands against an outer wall or, in the living room, in the middle."""
+    bath, toilet, bed, kitchen, dining, living = (layout.rects[i] for i in rooms)
+    m = cells(0.15)
+
+    def put(room: int, r0: int, n_rows: int, c0: int, n_cols: int) -> None:
+        layout.furniture.append((room, _Rect(r0, r0 + n_rows, c0, c0 + n_cols)))
+
+    # a bathtub and a toilet bowl against the outer (top) wall, a bed against the side wall
+    put(rooms[0], bath.r0 + m, cells(0.75), bath.c0 + m, cells(1.4))
+    put(rooms[1], toilet.r0 + m, cells(0.7), (toilet.c0 + toilet.c1 - cells(0.4)) // 2, cells(0.4))
+    put(rooms[2], bed.r0 + m, cells(2.0), bed.c1 - m - cells(1.2), cells(1.2))
+    # a counter along the kitchen's outer side wall, below the doors' wall
+    top = kitchen.r0 + cells(1.0)
+    put(rooms[3], top, kitchen.r1 - m - top, kitchen.c0 + m, cells(0.6))
+    # a dining table near the middle of the dining room
+    rows, cols = cells(0.8), cells(1.4)
+    r0 = (dining.r0 + dining.r1 - rows) // 2 + int(rng.integers(-cells(0.2), cells(0.2) + 1))
+    c0 = (dining.c0 + dining.c1 - cols) // 2 + int(rng.integers(-cells(0.3), cells(0.3) + 1))
+    put(rooms[4], r0, rows, c0, cols)
+    # the paper's "low table between the TV and the sofa": TV stand against the outer wall
+    lo, hi = living.c0 + cells(1.3), living.c1 - cells(1.3)
+    centre = int(rng.integers(lo, max(lo, hi) + 1))
+    tv = living.r1 - m - cells(0.45)
+    put(rooms[5], tv, cells(0.45), centre - cells(0.6), cells(1.2))
+    table = tv - cells(0.7) - cells(0.5)
+    put(rooms[5], table, cells(0.5), centre - cells(0.5), cells(1.0))
+    sofa = table - cells(0.35) - cells(0.85)
+    put(rooms[5], max(sofa, living.r0), cells(0.85), centre - cells(0.95), cells(1.9))
 
 
 def _office_layout(
@@ -429,8 +544,16 @@ def _rasterise(
     for i, r in enumerate(layout.rects):
         tiles[r.r0 + pad : r.r1 + pad, r.c0 + pad : r.c1 + pad] = i
     boundary = np.zeros(tiles.shape, dtype=bool)
-    boundary[:, :-1] |= tiles[:, :-1] != tiles[:, 1:]
-    boundary[:-1, :] |= tiles[:-1, :] != tiles[1:, :]
+    right = tiles[:, :-1] != tiles[:, 1:]
+    down = tiles[:-1, :] != tiles[1:, :]
+    for a, b in layout.open:  # no wall between the areas of an open-plan space
+        for diff, one, two in (
+            (right, tiles[:, :-1], tiles[:, 1:]),
+            (down, tiles[:-1, :], tiles[1:, :]),
+        ):
+            diff &= ~(((one == a) & (two == b)) | ((one == b) & (two == a)))
+    boundary[:, :-1] |= right
+    boundary[:-1, :] |= down
     wall = np.zeros_like(boundary)
     h, w = tiles.shape
     for dr in range(t):
@@ -467,6 +590,7 @@ def _generate(
     draw: Callable[[np.random.Generator], tuple[_Layout, float]],
     res: float,
     area_range: tuple[float, float] | None,
+    candidates_range: tuple[int, int] | None = None,
 ) -> GeneratedHome:
     """Draw layouts from sub-seeds ``(seed, 0), (seed, 1)...`` until one passes the checks."""
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -487,7 +611,9 @@ def _generate(
             origin=(-(w // 2) * res, -(h // 2) * res, 0.0),
         )
         labels = np.ascontiguousarray(labels)
-        problem = _check(occupancy, labels, len(layout.kinds), failed, footprint, area_range)
+        problem = _check(
+            occupancy, labels, len(layout.kinds), failed, footprint, area_range, candidates_range
+        )
         if problem is None:
             return GeneratedHome(
                 name=name,
@@ -510,6 +636,7 @@ def _check(
     failed_doors: list[int],
     footprint: float,
     area_range: tuple[float, float] | None,
+    candidates_range: tuple[int, int] | None = None,
 ) -> str | None:
     """Why a drawn layout is unusable, or None when it is fine."""
     if failed_doors:
@@ -523,6 +650,10 @@ def _check(
     rooms = np.bincount(labels[rows, cols][labels[rows, cols] >= 0], minlength=n_rooms)
     if (rooms == 0).any():
         return f"{int((rooms == 0).sum())} room(s) without a candidate"
+    if candidates_range is not None and not (
+        candidates_range[0] <= int(rooms.sum()) <= candidates_range[1]
+    ):
+        return f"{int(rooms.sum())} candidates, out of {candidates_range}"
     return None
 
 

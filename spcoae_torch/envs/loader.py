@@ -7,19 +7,27 @@ from typing import Any
 
 from spcoae_torch.envs.environment import Environment
 from spcoae_torch.envs.errors import EnvError
-from spcoae_torch.envs.generator import generate_home, generate_office
+from spcoae_torch.envs.generator import generate_flat6, generate_home, generate_office
 from spcoae_torch.envs.rosmap import load_ros_environment
 from spcoae_torch.envs.sigverse import is_home_folder, load_sigverse
 from spcoae_torch.paths import sigverse_root
 
 #: What :func:`load_environment` accepts, for messages and ``--help``.
 SPEC_HELP = (
-    "default, default:SEED (a generated home), office[:SEED] (a generated office floor), a ROS "
-    "map YAML, a SIGVerse home folder, or a home's name (e.g. 3LDK_01) under the SIGVerse root"
+    "default, default:SEED (a generated home), flat6[:SEED] (a generated six-area flat, as in "
+    "Experiment II), office[:SEED] (a generated office floor), a ROS map YAML, a SIGVerse home "
+    "folder, or a home's name (e.g. 3LDK_01) under the SIGVerse root"
 )
 _ROS_KEYS = ("labels", "spacing", "clearance", "start")
 _SIGVERSE_KEYS = ("spacing", "clearance", "start", "x_offset")
 _GENERATED_KEYS = ("n_rooms", "resolution", "furniture")
+#: The options of each generated layout (the six-area flat has a fixed set of areas).
+_LAYOUT_KEYS = {
+    "default": _GENERATED_KEYS,
+    "office": _GENERATED_KEYS,
+    "flat6": ("resolution", "furniture"),
+}
+_MAKERS = {"default": generate_home, "office": generate_office, "flat6": generate_flat6}
 _ENV_KEYS = ("spacing", "clearance", "start")
 
 
@@ -29,29 +37,30 @@ def load_environment(
     """Build an environment from a spec.
 
     Args:
-        spec: ``default`` (the generated home of seed 0), ``default:SEED``, ``office[:SEED]``,
-            a ROS map YAML (``labels=`` gives its labels file), a SIGVerse home folder, or the
-            name of a home under ``data_root``.
+        spec: ``default`` (the generated home of seed 0), ``default:SEED``, ``flat6[:SEED]``
+            (the six-area flat of Experiment II), ``office[:SEED]``, a ROS map YAML
+            (``labels=`` gives its labels file), a SIGVerse home folder, or the name of a home
+            under ``data_root``.
         mode: ``grid`` (Experiment I: unique place names), ``spoken`` (the recorded words) or
             ``teaching`` (SIGVerse only: the teaching positions are the candidates).
         data_root: the SIGVerse folder for homes given by name (default: ``$SPCOAE_SIGVERSE``
             or ``../shared/datasets/sigverse_3ldk``).
         **kw: ``spacing``, ``clearance``, ``start`` for all; ``labels`` for a ROS map;
             ``x_offset`` for SIGVerse; ``n_rooms``, ``resolution``, ``furniture`` for
-            generated layouts.
+            generated layouts (``flat6``: ``resolution`` and ``furniture``).
 
     Raises:
         EnvError: an unknown spec or option, or bad input (a subclass names the file).
     """
     text = str(spec).strip()
     head, _, tail = text.partition(":")
-    if head in ("default", "office") and not Path(text).exists():
-        _check_keys(kw, _GENERATED_KEYS + _ENV_KEYS, text)
+    if head in _MAKERS and not Path(text).exists():
+        keys = _LAYOUT_KEYS[head]
+        _check_keys(kw, keys + _ENV_KEYS, text)
         if mode not in ("grid", "spoken"):
             raise EnvError(f"a generated layout supports the modes grid and spoken, not {mode!r}")
         seed = _seed(tail, text) if tail else 0
-        make = generate_home if head == "default" else generate_office
-        layout = make(seed, **{k: kw[k] for k in _GENERATED_KEYS if k in kw})
+        layout = _MAKERS[head](seed, **{k: kw[k] for k in keys if k in kw})
         return layout.environment(**{k: kw[k] for k in _ENV_KEYS if k in kw})
     path = Path(text)
     if path.suffix.lower() in (".yaml", ".yml"):
