@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from planners.registry import make_planner
+from planners.registry import make_planner, planner_options
 from spcoae_torch.envs import Environment, load_environment
 from spcoae_torch.errors import UserError
 from spcoae_torch.explorer import Explorer
@@ -93,12 +93,11 @@ def build_explorer(config: Mapping[str, Any], env: Environment | None = None) ->
         resampling=config["resampling"],
         dtype=torch.float64 if config["device"] == "cpu" else torch.float32,
     )
+    options = {"num_pseudo": config["pseudo"], "form": config["ig_form"], "eta": config["eta"]}
     try:
+        accepted = planner_options(config["planner"])
         planner = make_planner(
-            config["planner"],
-            num_pseudo=config["pseudo"],
-            form=config["ig_form"],
-            eta=config["eta"],
+            config["planner"], **{k: v for k, v in options.items() if k in accepted}
         )
     except ValueError as error:
         raise UserError(str(error)) from None
@@ -243,6 +242,10 @@ def explore(
                 f"to candidate {record['candidate']} but the replay chose "
                 f"{decision.index}: the log does not belong to this checkpoint"
             )
+        if hasattr(teacher, "state_dict"):
+            # A teacher with state (e.g. a deck of sentences) says the same again: advance it
+            # so that the resumed run continues its draws exactly. A person is never re-asked.
+            teacher.answer(decision.index)
         learn(decision, Observation(record["observation"]))
     while explorer.state.steps < T and not explorer.should_stop():
         if not explorer.allowed().any():
@@ -250,13 +253,14 @@ def explore(
         decision = explorer.ask()
         observation = teacher.answer(decision.index)
         explorer.filter.model.validate(observation)
-        folder.append_observation(
-            {
-                "step": explorer.state.steps + 1,
-                "candidate": decision.index,
-                "observation": dict(observation),
-            }
-        )
+        record = {
+            "step": explorer.state.steps + 1,
+            "candidate": decision.index,
+            "observation": dict(observation),
+        }
+        if getattr(teacher, "last_sentence", None) is not None:
+            record["sentence"] = teacher.last_sentence
+        folder.append_observation(record)
         learn(decision, observation)
     bar.close()
     save()
