@@ -79,6 +79,11 @@ class Planner(ABC):
     #: The name of the planner on the command line (see :mod:`planners.registry`).
     name: str = "planner"
 
+    #: The information gain ``[A]`` of the last :meth:`score`, before any travel cost, for the
+    #: planners that compute one (``None`` for the others): a diagnostic, e.g. for a stopping
+    #: rule on the largest IG.
+    last_information_gain: Tensor | None = None
+
     def score(
         self,
         model: SpatialConceptModel,
@@ -95,8 +100,9 @@ class Planner(ABC):
             model: the composed model.
             state: the particles.
             candidates: given modality name -> a batch ``[A, *event]`` of encoded values (for
-                the paper ``{"position": xy [A, 2]}``); all names must be model components, all
-                batches the same ``A >= 1``; the other components are sampled.
+                the paper: the position component's name -> ``xy [A, 2]``); all names must
+                be model components, all batches the same ``A >= 1``; the other components
+                are sampled.
             weights: ``[R]`` particle weights, normalised here; ``None`` takes the state's
                 (uniform right after resampling, Algorithm 2 with ω = 1/R).
             generator: a ``torch.Generator`` on the state's device (planners that sample need
@@ -177,8 +183,8 @@ def validate(
     device, dtype = state.n_ci.device, state.n_ci.dtype
     if not isinstance(candidates, Mapping) or not candidates:
         raise ValueError(
-            "candidates must map at least one modality name to a batch [A, *event], e.g. "
-            f"{{'position': xy}}; the model has {model.names}"
+            "candidates must map at least one modality name to a batch [A, *event] (the "
+            f"given modalities); the model has {model.names}"
         )
     converted: dict[str, Tensor] = {}
     size: int | None = None

@@ -45,5 +45,10 @@ class IGMin(Planner):
     def __repr__(self) -> str:
         return f"IGMin({self.ig!r})"
 
+    @property  # type: ignore[override]
+    def last_information_gain(self) -> Tensor | None:
+        """The IG of the last decision (the utility is its negative)."""
+        return self.ig.last_information_gain
+
     def _score(self, decision: Decision) -> Tensor:
         return -self.ig._score(decision)

@@ -63,7 +63,7 @@ import torch
 from torch import Tensor
 
 from planners.base import MAX_ELEMENTS, Decision, Planner, validate
-from planners.tables import PseudoObservationTables, draw_categorical
+from planners.tables import PseudoObservationTables, draw_categorical, draw_from_cdf, softmax
 from spcoae_torch.model import SpatialConceptModel
 from spcoae_torch.particles import ParticleState
 
@@ -76,7 +76,7 @@ class _Candidate:
     """Per-candidate tables, ``[R, M]`` and ``[R, M, O]`` (units, then the other index)."""
 
     logits: Tensor  # b [R, M]: log Σ_o q̃ without the sampled modalities
-    log_other: Tensor  # log p(o | m, x_a, Z^r) [R, M, O]
+    cdf_other: Tensor  # CDF of p(o | m, x_a, Z^r) over o [R, M, O]
     other_entropy: Tensor  # H(o | m) [R, M]
     other_change: Tensor  # E_{o | m} ΔH(prior + given) [R, M]
     change: Tensor  # ΔH(prior + given) at (l, k), flattened [R, L K]
@@ -175,35 +175,53 @@ class EntropyPlanner(Planner):
                     f"exact mode needs a finite support of at most {self.max_support} values "
                     f"for the sampled modalities {names}"
                 )
-        J, R = self.num_pseudo, tables.R
-        out = torch.empty(d.num_candidates, device=tables.device, dtype=tables.dtype)
-        for a in range(d.num_candidates):
-            cand = context.candidate(a)
-            log_px = torch.logsumexp(cand.logits, -1)  # log p(x_a | Z^r)
+        J, R, A = self.num_pseudo, tables.R, d.num_candidates
+        if support is not None:
+            support_values, V = support
+            support_lik = tables.unit_log_likelihood(support_values, V)[:, tables.unit_inverse]
+            per_candidate, numel = V, 1
+        else:
+            assert generator is not None
+            per_candidate = self.per_candidate if self.per_candidate is not None else R * J
+            numel = tables.event_numel
+        step = max(1, self.max_elements // max(R * tables.L * tables.K, per_candidate * numel))
+        out = torch.empty(A, device=tables.device, dtype=tables.dtype)
+        for a0 in range(0, A, step):
+            a1 = min(A, a0 + step)
+            A_c = a1 - a0
+            cand = context.candidates(a0, a1)
+            log_px = torch.logsumexp(cand.logits, -1)  # log p(x_a | Z^r): [A_c, R]
             if self.weighting == "bayes":
-                particle_weights = torch.softmax(context.log_w + log_px, -1)
+                particle_weights = softmax(context.log_w + log_px)
             else:
-                particle_weights = d.weights
-            if support is not None:
-                flat, V = support
-                log_lik = tables.unit_log_likelihood(flat, V)[:, tables.unit_inverse]
-                log_p = torch.logsumexp(cand.logits + log_lik, -1) - log_px  # [V, R]
-                weights = (particle_weights * log_p.exp()).sum(-1)  # Σ_r v_r p(v | x_a, Z^r)
-            elif self.per_candidate is None:
+                particle_weights = d.weights.expand(A_c, R)
+            if support is not None:  # every value v, weighted by Σ_r v_r p(v | x_a, Z^r)
+                log_p = torch.logsumexp(cand.logits[:, None] + support_lik, -1)  # [A_c, V, R]
+                weights = (particle_weights[:, None] * (log_p - log_px[:, None]).exp()).sum(-1)
+                flat = {
+                    name: v.expand(A_c, *v.shape).reshape(A_c * V, *v.shape[1:])
+                    for name, v in support_values.items()
+                }
+            elif self.per_candidate is None:  # J per particle, weighted by v_r / J
                 assert generator is not None
-                values, _ = tables.sample(cand.logits.unsqueeze(0), None, J, generator)
-                weights = (particle_weights / J).expand(J, R).reshape(-1)  # n = j R + r
-                flat = {name: v.reshape(-1, *v.shape[3:]) for name, v in values.items()}
-            else:
+                values, _ = tables.sample(cand.logits, None, J, generator)  # [A_c, J, R, ..]
+                weights = (particle_weights / J).unsqueeze(1).expand(A_c, J, R).reshape(A_c, -1)
+                flat = {name: v.reshape(A_c * J * R, *v.shape[3:]) for name, v in values.items()}
+            else:  # P from the mixture Σ_r v_r p(S | x_a, Z^r)
                 assert generator is not None
                 P = self.per_candidate
-                rows = draw_categorical(particle_weights.log().unsqueeze(0), P, generator)[0]
-                values, _ = tables.sample(cand.logits[rows].unsqueeze(0), rows, 1, generator)
-                weights = torch.full((P,), 1.0 / P, dtype=tables.dtype, device=tables.device)
-                flat = {name: v.reshape(-1, *v.shape[3:]) for name, v in values.items()}
-            after = context.entropy_after(cand, flat, weights.shape[0], self.assignment, generator)
-            out[a] = context.entropy_now - (weights * after).sum()
-        return out if self.normalise else out * J
+                rows = draw_categorical(particle_weights.log(), P, generator)  # [A_c, P]
+                chosen = cand.logits[torch.arange(A_c, device=rows.device)[:, None], rows]
+                values, _ = tables.sample(chosen.reshape(1, A_c * P, -1), rows.reshape(-1), 1,
+                                          generator)  # fmt: skip
+                weights = torch.full((A_c, P), 1.0 / P, dtype=tables.dtype, device=tables.device)
+                flat = {name: v.reshape(A_c * P, *v.shape[3:]) for name, v in values.items()}
+            which = torch.arange(A_c, device=tables.device).repeat_interleave(per_candidate)
+            after = context.entropy_after(cand, which, flat, self.assignment, generator)
+            out[a0:a1] = context.entropy_now - (weights * after.reshape(A_c, -1)).sum(-1)
+        out = out if self.normalise else out * J
+        self.last_information_gain = out  # the entropy-difference form of the IG
+        return out
 
     def entropy_after(
         self,
@@ -228,8 +246,9 @@ class EntropyPlanner(Planner):
         size = next(iter(pseudo.values())).shape[0] if pseudo else 1
         if self.assignment == "sample":
             d.require_generator("entropy_after with assignment='sample'")
+        which = torch.zeros(size, dtype=torch.long, device=tables.device)
         return context.entropy_after(
-            context.candidate(0), dict(pseudo), size, self.assignment, d.generator
+            context.candidates(0, 1), which, dict(pseudo), self.assignment, d.generator
         )
 
     def current_entropy(
@@ -263,39 +282,43 @@ class _Context:
             self.h_theta = torch.zeros_like(d.weights)
             self.prior_change = torch.zeros_like(state.n_ci)
 
-    def candidate(self, a: int) -> _Candidate:
+    def candidates(self, a0: int, a1: int) -> _Candidate:
+        """Tables of candidates ``a0:a1``, each field with a leading ``[A_c]``."""
         t, d = self.tables, self.d
-        chunk = {name: x[a : a + 1] for name, x in d.candidates.items()}
+        chunk = {name: x[a0:a1] for name, x in d.candidates.items()}
         on_c, on_i = t.given_terms(chunk)
-        base = t.log_terms(on_c, on_i, 1)[0]  # [R, L, K]
-        change = self.prior_change
+        base = t.log_terms(on_c, on_i, a1 - a0)  # [A_c, R, L, K]
+        change = self.prior_change.expand(a1 - a0, -1, -1, -1)
         for c in t.given if self.parameters else []:
-            delta = t.entropy_change(c, chunk[c.name])[0][t.slots[c.name].inverse]  # [R, S]
+            delta = t.entropy_change(c, chunk[c.name])[:, t.slots[c.name].inverse]  # [A_c, R, S]
             change = change + (delta.unsqueeze(-1) if c.attach == "C" else delta.unsqueeze(-2))
-        split = t.split_units(base)  # [R, M, O]
+        split = t.split_units(base)  # [A_c, R, M, O]
         logits = torch.logsumexp(split, -1)
-        log_other = split - logits.unsqueeze(-1)
-        p_other = log_other.exp()
+        p_other = (split - logits.unsqueeze(-1)).exp()
         other_entropy = -torch.special.xlogy(p_other, p_other).sum(-1)
         other_change = (p_other * t.split_units(change)).sum(-1)
-        return _Candidate(logits, log_other, other_entropy, other_change, change.flatten(-2))
+        cdf_other = p_other.cumsum(-1)
+        return _Candidate(logits, cdf_other, other_entropy, other_change, change.flatten(-2))
 
     def entropy_after(
         self,
         cand: _Candidate,
+        which: Tensor,
         values: dict[str, Tensor],
-        size: int,
         assignment: Assignment,
         generator: torch.Generator | None,
     ) -> Tensor:
-        """Posterior entropy after each pseudo-observation ``values[name] [N, *event]``."""
+        """Posterior entropy after each pseudo-observation ``values[name] [N, *event]`` taken
+        at candidate ``which [N]`` (an index into ``cand``'s leading dim): ``[N]``."""
         t, R = self.tables, self.tables.R
-        width = max(R * max(t.M, t.num_other), t.U * max(1, _numel(values, size)))
+        size = which.shape[0]
+        width = max(R * max(t.M, t.num_other) * 4, t.U * max(1, _numel(values, size)))
         step = max(1, self.max_elements // width)
         rows = torch.arange(R, device=t.device)
         out = torch.empty(size, device=t.device, dtype=t.dtype)
         for n0 in range(0, size, step):
             n1 = min(size, n0 + step)
+            at = which[n0:n1]
             part = {name: v[n0:n1] for name, v in values.items()}
             log_lik = t.unit_log_likelihood(part, n1 - n0)[:, t.unit_inverse]  # [N_c, R, M]
             if self.parameters:  # ΔH of the sampled modalities' slot: [N_c, R, M]
@@ -304,29 +327,30 @@ class _Context:
                 )[:, t.unit_inverse]
             else:
                 delta = torch.zeros_like(log_lik)
-            logit = cand.logits + log_lik  # log Σ_o q̃_{r'}(m, o): [N_c, R, M]
-            log_z = torch.logsumexp(logit, -1)  # log of the incremental weight
-            w_new = torch.softmax(self.log_w + log_z, -1)  # ω' [N_c, R]
-            if assignment == "exclude":
-                q = torch.softmax(logit, -1)
+            logit = cand.logits[at] + log_lik  # log Σ_o q̃_{r'}(m, o): [N_c, R, M]
+            peak = logit.amax(-1, keepdim=True)
+            e = (logit - peak).exp_()
+            total = e.sum(-1)
+            log_z = total.log() + peak.squeeze(-1)  # log of the incremental weight
+            w_new = softmax(self.log_w + log_z)  # ω' [N_c, R]
+            if assignment in ("exclude", "marginal"):
+                q = e / total.unsqueeze(-1)
                 h_assign = grouped_entropy(self.groups.expand(n1 - n0, R), w_new)
-                theta = self.h_theta + (q * (cand.other_change + delta)).sum(-1)
-            elif assignment == "marginal":
-                q = torch.softmax(logit, -1)
-                h_q = -torch.special.xlogy(q, q).sum(-1) + (q * cand.other_entropy).sum(-1)
-                h_assign = grouped_entropy(self.groups.expand(n1 - n0, R), w_new)
-                h_assign = h_assign + (w_new * h_q).sum(-1)
-                theta = self.h_theta + (q * (cand.other_change + delta)).sum(-1)
+                theta = self.h_theta + (q * (cand.other_change[at] + delta)).sum(-1)
+                if assignment == "marginal":
+                    h_q = -torch.special.xlogy(q, q).sum(-1)
+                    h_q = h_q + (q * cand.other_entropy[at]).sum(-1)
+                    h_assign = h_assign + (w_new * h_q).sum(-1)
             else:
                 assert generator is not None
-                m = draw_categorical(logit, 1, generator)[..., 0]  # [N_c, R]
-                o = draw_categorical(cand.log_other[rows, m], 1, generator)[..., 0]
+                m = draw_from_cdf(e.cumsum_(-1), generator)  # (C_a, i_a) ~ q: [N_c, R]
+                o = draw_from_cdf(cand.cdf_other[at[:, None], rows, m], generator)
                 lk = t.lk_index(m, o)
                 keys = self.groups * (t.L * t.K) + lk
                 h_assign = grouped_entropy(keys, w_new)
                 theta = (
                     self.h_theta
-                    + cand.change[rows, lk]
+                    + cand.change[at[:, None], rows, lk]
                     + delta.gather(-1, m.unsqueeze(-1)).squeeze(-1)
                 )
             out[n0:n1] = h_assign + (w_new * theta).sum(-1)

@@ -56,7 +56,7 @@ import torch
 from torch import Tensor
 
 from planners.base import MAX_ELEMENTS, Decision, Planner
-from planners.tables import PseudoObservationTables, draw_categorical, log_matvec
+from planners.tables import PseudoObservationTables, draw_categorical, log_matvec, softmax
 
 Form = Literal["paper", "conditional", "bayes"]
 Mode = Literal["sample", "exact"]
@@ -130,8 +130,8 @@ class InformationGain(Planner):
                 names = [c.name for c in tables.sampled]
                 raise ValueError(
                     f"{self.mode} mode needs a finite support of at most {self.max_support} "
-                    f"values for the sampled modalities {names} (a bag of words has one only "
-                    "with pseudo_length=1)"
+                    f"values for the sampled modalities {names} (see each component's "
+                    "enumerate_support; a bag of words has one for one-word pseudo-utterances)"
                 )
         generator = None if self.mode == "exact" else d.require_generator("sampling IG")
         budget = self.max_elements
@@ -144,7 +144,7 @@ class InformationGain(Planner):
             r_block = max(1, min(R, budget // (V * M), budget // (a_chunk * width)))
         else:
             assert generator is not None
-            width = max(U, M, tables.event_numel(generator))
+            width = max(U, M, tables.event_numel)
             a_chunk = max(1, min(A, budget // (R * J * width)))
             r_block = max(1, min(R, budget // (a_chunk * J * width)))
         log_w = d.weights.log()
@@ -157,7 +157,7 @@ class InformationGain(Planner):
             log_px = torch.logsumexp(logits, -1)  # log p(x_a | Z^r) [A_c, R]
             coef = logits - log_px.unsqueeze(-1) if self.form == "conditional" else logits
             if self.form == "bayes":
-                outer = torch.softmax(log_w + log_px, -1)  # q_r ∝ ω_r p(x_a | Z^r)
+                outer = softmax(log_w + log_px)  # q_r ∝ ω_r p(x_a | Z^r)
             else:
                 outer = d.weights.expand(a1 - a0, R)
             log_c = tables.unit_logsumexp(log_w[:, None] + coef)  # [A_c, U]
@@ -168,7 +168,9 @@ class InformationGain(Planner):
             else:
                 assert generator is not None
                 out[a0:a1] = self._sample_chunk(tables, coef, outer, log_c, generator, r_block)
-        return out if self.normalise else out * J
+        out = out if self.normalise else out * J
+        self.last_information_gain = out
+        return out
 
     def _support_chunk(
         self,

@@ -78,7 +78,12 @@ class PseudoObservationTables:
         self.R, self.L, self.K = state.num_particles, model.L, model.K
         self.device, self.dtype = state.n_ci.device, state.n_ci.dtype
         self.given = [c for c in model.components if c.name in given]
-        self.sampled = [c for c in model.components if c.name not in given]
+        self.sampled, self.unobservable, self._numel = [], [], 0
+        for c in model.components:
+            if c.name not in given:
+                numel = self._probe(c)
+                (self.sampled if numel is not None else self.unobservable).append(c)
+                self._numel += max(1, numel or 0)
         on_c = any(c.attach == "C" for c in self.sampled)
         on_i = any(c.attach == "i" for c in self.sampled)
         self.units: Units = "Ci" if on_c and on_i else "C" if on_c else "i" if on_i else "none"
@@ -87,6 +92,21 @@ class PseudoObservationTables:
         self.log_prior = model.log_joint(state.n_ci, state.stats, {})
         self.slots = {c.name: Slots(*c.unique_slots(state.stats[c.name])) for c in model.components}
         self._build_units()
+
+    def _probe(self, component: Component) -> int | None:
+        """Elements of one pseudo-observation of ``component``, or ``None`` when it has nothing
+        to draw yet (an empty support, e.g. no word known): it is then left out."""
+        support = component.enumerate_support(device=self.device, dtype=self.dtype)
+        if support is not None:
+            return support[0].numel() if support.shape[0] else None
+        probe = self.state.select(torch.zeros(1, dtype=torch.long, device=self.device))
+        slot = torch.zeros(1, 1, dtype=torch.long, device=self.device)
+        generator = torch.Generator(device=self.device).manual_seed(0)  # not the caller's
+        try:
+            x = component.sample(probe.stats[component.name], slot, generator)
+        except (RuntimeError, ValueError, IndexError):
+            return None
+        return x[0, 0].numel() if x.numel() else None
 
     # -- units ----------------------------------------------------------------------------------
     def _build_units(self) -> None:
@@ -293,14 +313,10 @@ class PseudoObservationTables:
         }
         return values, units
 
-    def event_numel(self, generator: torch.Generator) -> int:
-        """Elements of one pseudo-observation (all sampled modalities), from a probe draw."""
-        if not self.sampled:
-            return 1
-        probe = self.state.select(torch.zeros(1, dtype=torch.long, device=self.device)).stats
-        slot = torch.zeros(1, 1, dtype=torch.long, device=self.device)
-        drawn = [c.sample(probe[c.name], slot, generator)[0, 0] for c in self.sampled]
-        return sum(max(1, x.numel()) for x in drawn)
+    @property
+    def event_numel(self) -> int:
+        """Elements of one pseudo-observation (all sampled modalities, at least 1)."""
+        return max(1, self._numel)
 
     # -- groups of (particle, unit) -------------------------------------------------------------
     def unit_logsumexp(self, values: Tensor) -> Tensor:
@@ -315,14 +331,36 @@ class PseudoObservationTables:
         return total.log() + peak
 
 
+def _shifted_exp(logits: Tensor) -> Tensor:
+    """``exp(logits − max)`` along the last dim (rows of ``-inf`` give zeros)."""
+    peak = logits.amax(-1, keepdim=True)
+    peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
+    return (logits - peak).exp_()
+
+
+def softmax(logits: Tensor) -> Tensor:
+    """``softmax`` over the last dim; several times faster than ``torch.softmax`` on the CPU
+    for short float64 rows."""
+    e = _shifted_exp(logits)
+    return e / e.sum(-1, keepdim=True)
+
+
 def draw_categorical(logits: Tensor, num: int, generator: torch.Generator) -> Tensor:
-    """``num`` independent draws per row of ``softmax(logits [*B, M])``: ``[*B, num]``."""
-    cdf = torch.softmax(logits, -1).cumsum(-1)
+    """``num`` independent draws per row of ``softmax(logits [*B, M])``: ``[*B, num]``
+    (inverse CDF of the unnormalised weights)."""
+    cdf = _shifted_exp(logits).cumsum_(-1)
     u = torch.rand(
         (*logits.shape[:-1], num), generator=generator, device=logits.device, dtype=logits.dtype
     )
     index = torch.searchsorted(cdf.contiguous(), (u * cdf[..., -1:]).contiguous())
     return index.clamp_(max=logits.shape[-1] - 1)
+
+
+def draw_from_cdf(cdf: Tensor, generator: torch.Generator) -> Tensor:
+    """One draw per row of the unnormalised cumulative weights ``cdf [*B, M]``: ``[*B]``."""
+    u = torch.rand((*cdf.shape[:-1], 1), generator=generator, device=cdf.device, dtype=cdf.dtype)
+    index = torch.searchsorted(cdf.contiguous(), u * cdf[..., -1:]).squeeze(-1)
+    return index.clamp_(max=cdf.shape[-1] - 1)
 
 
 def log_matvec(log_a: Tensor, log_c: Tensor) -> Tensor:

@@ -38,6 +38,11 @@ class WithTravelCost(Planner):
     def __repr__(self) -> str:
         return f"WithTravelCost({self.planner!r}, eta={self.eta})"
 
+    @property  # type: ignore[override]
+    def last_information_gain(self) -> Tensor | None:
+        """The wrapped planner's IG of the last decision, before the cost."""
+        return self.planner.last_information_gain
+
     def _score(self, decision: Decision) -> Tensor:
         cost = decision.require_travel_cost(self.name)
         utilities = self.planner._score(decision)
@@ -53,4 +58,4 @@ class TravelCost(Planner):
     name = "nearest"
 
     def _score(self, decision: Decision) -> Tensor:
-        return -decision.require_travel_cost(self.name).clone()
+        return 0.0 - decision.require_travel_cost(self.name)

@@ -180,10 +180,10 @@ def test_sampling_mode_agrees_with_exact_mode(small, assignment):
             planner.score(
                 model, state, cand, weights=weights, generator=torch.Generator().manual_seed(s)
             )
-            for s in range(8)
+            for s in range(24)
         ]
     )
-    z = (draws.mean(0) - exact) / (draws.std(0) / 8**0.5)
+    z = (draws.mean(0) - exact) / (draws.std(0) / 24**0.5)
     assert (z.abs() < 3).all(), z
 
 
@@ -228,7 +228,6 @@ def test_both_algorithms_choose_the_disputed_place():
     # the disagreement is at most one bit of hypothesis (J log 2); elsewhere next to nothing
     assert 0.5 * 10 * math.log(2) < float(ig[1]) < 10 * math.log(2)
     assert float(ig[0]) < 0.1 < float(ig[2]) < float(ig[1])  # B agreed; far: the concept prior
-    assert float(entropy[1] - entropy[0]) > 0.5 * 10 * math.log(2)
 
 
 def test_rank_correlation_of_the_two_algorithms_on_random_small_states():

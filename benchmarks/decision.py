@@ -1,0 +1,219 @@
+"""Time one decision of the planners: the median of repeated ``score`` calls.
+
+Rows (``--json`` prints them as a JSON list; each row has its parameters and ``median_s``):
+
+- Experiment I scale: A = 100 candidates, R = 1000, J = 10, K = L = 10, 10 words, one word
+  per utterance: the IG in the sampling mode (drawn from the vocabulary's exact predictive),
+  through ``Component.sample`` (the generic path), and the exact mode;
+- Experiment II scale: A = 53, R = 1000, J = 10, a vocabulary of 200, 8 words per
+  pseudo-utterance (the generic path: a bag of words has no small support);
+- Algorithm 3 (``entropy``) at R = 100 beside Algorithm 2 at the same settings;
+- with ``--sweep``, Experiment II's decision with A, R, J and the vocabulary varied one at a
+  time (how the cost grows).
+
+The states come from the particle filter run on synthetic data of each experiment's kind (30
+observations, resampling every step, as in the paper); ``U`` in a row is the number of distinct
+word-slot tables over the ``R L`` (particle, concept) pairs, which the IG's cost follows.
+
+    python benchmarks/decision.py [--json] [--repeats 20] [--sweep] [--device cpu]
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from common import devices, emit, median_seconds, parser  # noqa: E402
+
+from planners import EntropyPlanner, InformationGain, Planner  # noqa: E402
+from planners.tables import PseudoObservationTables  # noqa: E402
+from spcoae_torch.factory import paper_model  # noqa: E402
+from spcoae_torch.hyperparams import Hyperparameters  # noqa: E402
+from spcoae_torch.smc import ParticleFilter  # noqa: E402
+
+COLUMNS = [
+    "planner",
+    "mode",
+    "A",
+    "R",
+    "J",
+    "vocabulary",
+    "words",
+    "device",
+    "U",
+    "median_s",
+]
+
+
+def experiment_state(
+    experiment: int,
+    *,
+    R: int,
+    A: int,
+    G: int,
+    words: int,
+    device: torch.device,
+    observations: int = 30,
+    seed: int = 0,
+):
+    """A filter state after ``observations`` synthetic observations, and ``A`` candidates.
+
+    Experiment I: 10 places with one word each on a 10 m x 10 m floor. Experiment II: 6 areas
+    whose sentences are ``words`` content words drawn from area-specific distributions over a
+    vocabulary of ``G`` (Dirichlet(0.5) over the vocabulary), overlapping positions.
+    """
+    rng = np.random.default_rng(seed)
+    vocabulary = [f"w{g}" for g in range(G)]
+    if experiment == 1:
+        hyper = Hyperparameters.experiment1()
+        model = paper_model(hyper, vocabulary=vocabulary, pseudo_length=1)
+        places, spread = rng.uniform(-4, 4, size=(10, 2)), 0.5
+        word_dists = np.eye(10, G) if G >= 10 else rng.dirichlet(np.full(G, 0.5), size=10)
+    else:
+        hyper = Hyperparameters.experiment2()
+        model = paper_model(hyper, vocabulary=vocabulary, pseudo_length=words)
+        places, spread = rng.uniform(-3, 3, size=(6, 2)), 0.7
+        word_dists = rng.dirichlet(np.full(G, 0.5), size=6)
+    pf = ParticleFilter(model, R, seed=seed, device=device)
+    for _ in range(observations):
+        place = int(rng.integers(len(places)))
+        position = places[place] + rng.normal(0, spread, 2)
+        count = 1 if experiment == 1 else words
+        said = list(rng.choice(vocabulary, size=count, p=word_dists[place]))
+        pf.update({"position": position.tolist(), "words": said})
+    bound = 5.0 if experiment == 1 else 4.0
+    xy = torch.tensor(rng.uniform(-bound, bound, size=(A, 2)), device=device)
+    candidates = {"position": xy.to(pf.dtype)}
+    return model, pf.state, candidates
+
+
+def time_row(
+    planner: Planner,
+    label: str,
+    mode: str,
+    experiment: int,
+    *,
+    A: int,
+    R: int,
+    J: int,
+    G: int,
+    words: int,
+    device: torch.device,
+    repeats: int,
+    cache: dict,
+) -> dict[str, Any]:
+    key = (experiment, A, R, G, words, device.type)
+    if key not in cache:
+        cache[key] = experiment_state(experiment, R=R, A=A, G=G, words=words, device=device)
+    model, state, candidates = cache[key]
+    generator = torch.Generator(device=device).manual_seed(0)
+    tables = PseudoObservationTables(model, state, list(candidates))
+
+    def run() -> None:
+        planner.score(model, state, candidates, generator=generator)
+
+    seconds = median_seconds(run, repeats=repeats, warmup=1, device=device)
+    return {
+        "planner": label,
+        "mode": mode,
+        "A": A,
+        "R": R,
+        "J": J,
+        "vocabulary": G,
+        "words": words,
+        "device": device.type,
+        "U": tables.U,
+        "median_s": seconds,
+    }
+
+
+def rows_for(device: torch.device, repeats: int, sweep: bool) -> list[dict[str, Any]]:
+    rows: list[dict[str, Any]] = []
+    cache: dict = {}
+    exp1 = dict(A=100, R=1000, J=10, G=10, words=1)
+    for form in ("paper", "conditional", "bayes"):
+        rows.append(
+            time_row(
+                InformationGain(form), f"ig:{form}", "sample", 1, **exp1,
+                device=device, repeats=repeats, cache=cache,
+            )
+        )  # fmt: skip
+    rows.append(
+        time_row(
+            InformationGain(sampler="component"), "ig:paper", "sample (Component.sample)", 1,
+            **exp1, device=device, repeats=repeats, cache=cache,
+        )
+    )  # fmt: skip
+    rows.append(
+        time_row(
+            InformationGain(mode="exact"), "ig:paper", "exact", 1, **exp1,
+            device=device, repeats=repeats, cache=cache,
+        )
+    )  # fmt: skip
+    exp2 = dict(A=53, R=1000, J=10, G=200, words=8)
+    rows.append(
+        time_row(
+            InformationGain(), "ig:paper", "sample", 2, **exp2,
+            device=device, repeats=max(3, repeats // 4), cache=cache,
+        )
+    )  # fmt: skip
+    small = dict(A=100, R=100, J=10, G=10, words=1)
+    few = max(2, repeats // 10)
+    for planner, label, mode in [
+        (InformationGain(), "ig:paper", "sample"),
+        (InformationGain(mode="exact"), "ig:paper", "exact"),
+        (EntropyPlanner(), "entropy", "sample"),
+        (EntropyPlanner(assignment="marginal"), "entropy:marginal", "sample"),
+        (EntropyPlanner(mode="exact"), "entropy", "exact"),
+    ]:
+        rows.append(
+            time_row(planner, label, mode, 1, **small, device=device, repeats=few, cache=cache)
+        )
+    rows.append(
+        time_row(
+            EntropyPlanner(mode="exact"), "entropy", "exact", 1, **exp1,
+            device=device, repeats=few, cache=cache,
+        )
+    )  # fmt: skip
+    if sweep:
+        base = dict(A=53, R=1000, J=10, G=200, words=8)
+        variations = [
+            ("A", [13, 26, 106]),
+            ("R", [250, 500, 2000]),
+            ("J", [5, 20]),
+            ("G", [50, 100, 400]),
+            ("words", [1, 4, 16]),
+        ]
+        for name, values in variations:
+            for value in values:
+                setting = {**base, name: value}
+                rows.append(
+                    time_row(
+                        InformationGain(num_pseudo=setting["J"], sampler="component"),
+                        "ig:paper", "sample (sweep)", 2, **setting,
+                        device=device, repeats=3, cache=cache,
+                    )
+                )  # fmt: skip
+    return rows
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = parser(__doc__.splitlines()[0])
+    p.add_argument("--sweep", action="store_true", help="vary A, R, J, G at Experiment II")
+    p.add_argument("--device", choices=["cpu", "cuda"], help="one device only")
+    args = p.parse_args(argv)
+    torch.set_grad_enabled(False)
+    chosen = [torch.device(args.device)] if args.device else devices()
+    rows = [row for device in chosen for row in rows_for(device, args.repeats, args.sweep)]
+    emit(rows, COLUMNS, args.json)
+
+
+if __name__ == "__main__":
+    main()
