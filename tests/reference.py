@@ -80,3 +80,18 @@ def enumerate_posterior(xs, bags, *, L, K, alpha, gamma, beta, m0, kappa0, V0, n
 
 def log_evidence(log_joints: np.ndarray) -> float:
     return float(logsumexp(log_joints))
+
+
+def dirichlet_multinomial_log_evidence(counts: np.ndarray, alpha) -> float:
+    """log p(a class sequence with totals ``counts [E]``) with class probabilities ~ Dir(α).
+
+    ``alpha`` is a float (symmetric) or ``[E]``; ``counts`` may be non-integer (the likelihood
+    Π θ_e^(c_e) stays conjugate): log Γ(Σα) − log Γ(Σα + Σc) + Σ_e [log Γ(α_e + c_e) − log Γ(α_e)].
+    """
+    counts = np.asarray(counts, float)
+    alpha = np.broadcast_to(np.asarray(alpha, float), counts.shape)
+    return float(
+        gammaln(alpha.sum())
+        - gammaln(alpha.sum() + counts.sum())
+        + (gammaln(alpha + counts) - gammaln(alpha)).sum()
+    )

@@ -14,12 +14,13 @@ from typing import Any
 import numpy as np
 import pytest
 import torch
-from reference import niw_log_marginal, polya_log_evidence
-from scipy.special import logsumexp
+from reference import dirichlet_multinomial_log_evidence, niw_log_marginal, polya_log_evidence
+from scipy.special import gammaln, logsumexp
 
 from models.bag_of_words import BagOfWords
 from models.base import Component
 from models.gaussian_position import GaussianPosition
+from models.vision_features import VisionFeatures
 
 F64 = torch.float64
 CPU = torch.device("cpu")
@@ -32,6 +33,8 @@ class Case:
     observations: list[Any]
     log_evidence: Callable[[Component, list[torch.Tensor]], float]
     integrate: Callable[[Component, dict], float]  # ∫ p(x | slot 0 of particle 0) dx
+    # E[sample] of slot 0 of particle 0 when there is no finite support (default: "mu")
+    sample_mean: Callable[[Component, dict], np.ndarray] | None = None
 
 
 def grid_integral(component, stats):
@@ -46,6 +49,33 @@ def support_integral(component, stats):
     support = component.enumerate_support(device=CPU, dtype=F64)
     lp = component.log_predictive(stats, support.unsqueeze(-2))[:, 0, 0]
     return float(torch.exp(lp).sum())
+
+
+def compositions(total: int, parts: int):
+    """Every count vector of ``parts`` integers >= 0 summing to ``total``."""
+    if parts == 1:
+        yield (total,)
+        return
+    for first in range(total + 1):
+        for rest in compositions(total - first, parts - 1):
+            yield (first, *rest)
+
+
+def count_vector_integral(component, stats):
+    """Σ over count vectors x with Σx = T (T = pseudo-draws, scaled to the total) of
+    multinomial(x) p(x): the predictive is of one ordered sequence of T class draws."""
+    T = component.pseudo_draws
+    scale = 1.0 if component.total is None else component.total / T
+    support = np.array(list(compositions(T, component.num_classes)), dtype=float)
+    log_coefficient = gammaln(T + 1) - gammaln(support + 1).sum(-1)
+    x = torch.tensor(support * scale, dtype=F64)
+    lp = component.log_predictive(stats, x.unsqueeze(-2))[:, 0, 0].numpy()
+    return float(np.exp(lp + log_coefficient).sum())
+
+
+def vision_sample_mean(component, stats):
+    scale = component.pseudo_draws if component.total is None else component.total
+    return scale * component.posterior_mean(stats)["theta"][0, 0].numpy()
 
 
 CASES = {
@@ -78,6 +108,27 @@ CASES = {
             sum(x.numpy() for x in xs) if xs else np.zeros(3), 0.2
         ),
         integrate=support_integral,
+    ),
+    # A 1000-class image feature in miniature (3 and 4 classes, so the integral over count
+    # vectors can be enumerated): raw counts with an asymmetric prior, and features rescaled to
+    # a total (integers after rescaling, so the integral is over the same lattice).
+    "VisionFeatures": Case(
+        make=lambda: VisionFeatures(3, [0.5, 1.0, 2.0], total=None, pseudo_draws=4),
+        observations=[[1, 2, 1], [0, 4, 0], [3, 0, 1], [2, 1, 1]],
+        log_evidence=lambda c, xs: dirichlet_multinomial_log_evidence(
+            sum(x.numpy() for x in xs) if xs else np.zeros(3), [0.5, 1.0, 2.0]
+        ),
+        integrate=count_vector_integral,
+        sample_mean=vision_sample_mean,
+    ),
+    "VisionFeatures-rescaled": Case(
+        make=lambda: VisionFeatures(4, 0.3, total=3.0, pseudo_draws=3),
+        observations=[[20, 40, 0, 0], [0, 0, 7, 0], [1, 1, 1, 0], [0, 0.5, 0, 0]],
+        log_evidence=lambda c, xs: dirichlet_multinomial_log_evidence(
+            sum(x.numpy() for x in xs) if xs else np.zeros(4), 0.3
+        ),
+        integrate=count_vector_integral,
+        sample_mean=vision_sample_mean,
     ),
 }
 
@@ -153,7 +204,10 @@ def test_samples_follow_the_predictive(case):
         np.testing.assert_allclose(frequencies.numpy(), torch.exp(lp).numpy(), atol=0.03)
     else:
         mean = draws[:, 0].mean(0).numpy()
-        expected = c.posterior_mean(stats)["mu"][0, 0].numpy()
+        if case.sample_mean is not None:
+            expected = case.sample_mean(c, stats)
+        else:
+            expected = c.posterior_mean(stats)["mu"][0, 0].numpy()
         np.testing.assert_allclose(mean, expected, atol=0.15)
         assert torch.isfinite(lp_model).all()
 
