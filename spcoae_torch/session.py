@@ -252,7 +252,12 @@ def explore(
             break
         decision = explorer.ask()
         observation = teacher.answer(decision.index)
-        explorer.filter.model.validate(observation)
+        try:
+            explorer.filter.model.validate(observation)
+        except ValueError as error:
+            raise UserError(
+                f"the answer at candidate {decision.index} was refused: {error}"
+            ) from None
         record = {
             "step": explorer.state.steps + 1,
             "candidate": decision.index,

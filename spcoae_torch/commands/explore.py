@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import warnings
 from pathlib import Path
 
 from spcoae_torch.errors import UserError
@@ -91,6 +90,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-tensorboard", dest="tensorboard", action="store_false")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch CPU threads (default: torch's; use 1 when other jobs share the cores)",
+    )
     p.set_defaults(func=run)
 
 
@@ -114,7 +119,14 @@ OPTION_KEYS = (
 
 
 def run(args: argparse.Namespace) -> int:
+    import torch
+
     from spcoae_torch.session import configure, explore
+
+    if args.threads is not None:
+        if args.threads < 1:
+            raise UserError(f"--threads must be >= 1, got {args.threads}")
+        torch.set_num_threads(args.threads)
 
     options = {k: getattr(args, k) for k in OPTION_KEYS if getattr(args, k) is not None}
     if args.resume is not None:
@@ -127,16 +139,14 @@ def run(args: argparse.Namespace) -> int:
         out, resume = args.resume, True
     else:
         config = configure(**options)
-        name = config["env"].replace("/", "_").replace(":", "-").strip("_.")
-        out = (
-            args.out or Path("runs") / f"{Path(name).name}-{config['planner']}-seed{config['seed']}"
-        )
+        env = Path(config["env"].rstrip("/"))
+        name = (env.stem if env.suffix in (".yaml", ".yml") else env.name).replace(":", "-")
+        out = args.out or Path("runs") / f"{name}-{config['planner']}-seed{config['seed']}"
         resume = False
     teacher = None
     if args.interactive:
         from spcoae_torch.interactive import PromptTeacher as teacher
-    with warnings.catch_warnings():
-        warnings.simplefilter("default")
+    try:
         summary = explore(
             out,
             options,
@@ -146,6 +156,9 @@ def run(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             tensorboard=args.tensorboard,
         )
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: continue with spcoae explore --resume {out}")
+        return 130
     keys = (
         "steps",
         "ari_C_padded",
