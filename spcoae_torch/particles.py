@@ -30,8 +30,9 @@ class Genealogy:
 
     def append(self, concept: Tensor, position: Tensor) -> Genealogy:
         identity = torch.arange(concept.shape[-1], device=concept.device)
-        return Genealogy(self.concepts + (concept,), self.positions + (position,),
-                         self.ancestors + (identity,))
+        return Genealogy(
+            self.concepts + (concept,), self.positions + (position,), self.ancestors + (identity,)
+        )
 
     def resampled(self, ancestors: Tensor) -> Genealogy:
         """The genealogy after the last step's particles were resampled to ``ancestors``."""
@@ -66,8 +67,11 @@ class Genealogy:
 
     @classmethod
     def from_stacked(cls, tensors: dict[str, Tensor]) -> Genealogy:
-        return cls(tuple(tensors["concepts"].unbind(0)), tuple(tensors["positions"].unbind(0)),
-                   tuple(tensors["ancestors"].unbind(0)))
+        return cls(
+            tuple(tensors["concepts"].unbind(0)),
+            tuple(tensors["positions"].unbind(0)),
+            tuple(tensors["ancestors"].unbind(0)),
+        )
 
 
 @dataclass(frozen=True)
