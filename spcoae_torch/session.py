@@ -20,7 +20,7 @@ from tqdm import tqdm
 from planners.registry import make_planner, planner_options
 from spcoae_torch.envs import Environment, load_environment
 from spcoae_torch.errors import UserError
-from spcoae_torch.explorer import Explorer
+from spcoae_torch.explorer import Explorer, Step
 from spcoae_torch.factory import paper_model
 from spcoae_torch.hyperparams import Hyperparameters
 from spcoae_torch.metrics import lsr, nms
@@ -158,15 +158,17 @@ def explore(
     env: Environment | None = None,
     progress: bool = True,
     tensorboard: bool = True,
-    on_row: Callable[[dict[str, float]], None] | None = None,
+    on_step: Callable[[Explorer, Step, dict[str, float]], None] | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) an exploration into the folder ``out``; returns the summary.
 
     ``teacher`` makes the teacher from the environment (default: ``env.teacher()``, the
-    ground-truth words). Every observation is logged before it is learned and a checkpoint is
-    written every ``checkpoint_every`` steps. On resume, the checkpoint is loaded and the logged
-    observations after it are replayed (the decisions are recomputed and checked against the
-    log, so the teacher is never asked twice), which gives exactly the uninterrupted run.
+    ground-truth words); ``on_step(explorer, step, row)`` is called after every step (replayed
+    ones too) with its row of metrics. Every observation is logged before it is learned and a
+    checkpoint is written every ``checkpoint_every`` steps. On resume, the checkpoint is loaded
+    and the logged observations after it are replayed (the decisions are recomputed and
+    checked against the log, so the teacher is never asked twice), which gives exactly the
+    uninterrupted run.
     """
     folder = RunFolder(out)
     if resume:
@@ -227,8 +229,8 @@ def explore(
         rows.append(row)
         if monitor is not None:
             monitor.record(explorer, step, row)
-        if on_row is not None:
-            on_row(row)
+        if on_step is not None:
+            on_step(explorer, step, row)
         if step.number % config["checkpoint_every"] == 0:
             save()
         bar.update(1)
