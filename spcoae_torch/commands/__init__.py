@@ -8,4 +8,5 @@ exit code. Add a module and list it in :data:`COMMAND_MODULES`.
 COMMAND_MODULES: list[str] = [
     "spcoae_torch.commands.show_env",
     "spcoae_torch.commands.explore",
+    "spcoae_torch.commands.exp2",
 ]

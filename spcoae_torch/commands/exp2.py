@@ -1,0 +1,76 @@
+"""``spcoae exp2``: the paper's Experiment II (sentences, revisits, 100 steps)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from spcoae_torch.errors import UserError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "exp2",
+        help="Experiment II: a person answers with sentences, revisits, 100 steps",
+        description="Experiment II of the paper on the built-in six-area flat (or --home): "
+        "each visit is answered with a different real sentence about the room, revisits are "
+        "allowed, Experiment II's hyperparameters. Writes learning.png (steps 5, 20, 25, 80), "
+        "ig.png, pmi.json, experiment2.json and all of explore's outputs.",
+    )
+    p.add_argument("--home", default="flat6", help="environment spec (default: flat6)")
+    p.add_argument("--mode", default="grid", choices=["grid", "spoken", "teaching"])
+    p.add_argument(
+        "--sentences",
+        type=Path,
+        default=None,
+        help="the room-sentence corpus folder or JSON file (default: "
+        "$SPCOAE_SENTENCES or ../shared/datasets/room_sentences)",
+    )
+    p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--planner", default="ig", help="ig or ig-cost (any planner name works)")
+    p.add_argument("--particles", type=int, default=1000)
+    p.add_argument("--pseudo", type=int, default=10)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument(
+        "--stop-below",
+        dest="stop_below",
+        type=float,
+        default=None,
+        help="IG threshold of the stopping rule (default: 10%% of step 1's max IG)",
+    )
+    p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
+    p.add_argument("--overwrite", action="store_true")
+    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--out", type=Path, required=True)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from experiments.exp2 import run_experiment2
+
+    if args.threads is not None:
+        if args.threads < 1:
+            raise UserError(f"--threads must be >= 1, got {args.threads}")
+        torch.set_num_threads(args.threads)
+    result = run_experiment2(
+        args.out,
+        home=args.home,
+        mode=args.mode,
+        sentences=args.sentences,
+        steps=args.steps,
+        planner=args.planner,
+        particles=args.particles,
+        pseudo=args.pseudo,
+        seed=args.seed,
+        stop_below=args.stop_below,
+        overwrite=args.overwrite,
+        progress=not args.quiet,
+    )
+    print(
+        f"{args.out}: steps={result['steps']}, ari_C_padded={result['ari_C_padded']:.3f}, "
+        f"ari_i_padded={result['ari_i_padded']:.3f}, vocabulary={result['vocabulary']}, "
+        f"stopping_step={result['stopping_step']}"
+    )
+    return 0

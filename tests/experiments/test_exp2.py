@@ -1,0 +1,72 @@
+"""A miniature of Experiment II: outputs, revisits, a vocabulary grown online."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from experiments.exp2 import run_experiment2, stopping_step
+
+
+@pytest.fixture(scope="module")
+def mini(tmp_path_factory):
+    torch.set_num_threads(1)
+    out = tmp_path_factory.mktemp("exp2") / "run"
+    result = run_experiment2(
+        out,
+        steps=15,
+        particles=40,
+        pseudo=3,
+        snapshots=(5, 10, 15),
+        progress=False,
+        tensorboard=False,
+    )
+    return out, result
+
+
+def test_outputs(mini):
+    out, result = mini
+    for name in (
+        "learning.png",
+        "ig.png",
+        "pmi.json",
+        "experiment2.json",
+        "steps.csv",
+        "summary.json",
+        "final.png",
+        "observations.jsonl",
+    ):
+        assert (out / name).exists(), name
+    assert result["steps"] == 15 and result["snapshots"] == [5, 10, 15]
+    pmi = json.loads((out / "pmi.json").read_text())
+    assert sorted(map(int, pmi)) == list(range(1, 16))
+    assert all(len(words) <= 5 for step in pmi.values() for words in step.values())
+    assert "stopping_step" in json.loads((out / "experiment2.json").read_text())
+
+
+def test_revisits_and_sentences(mini):
+    out, _ = mini
+    log = [json.loads(line) for line in open(out / "observations.jsonl")]
+    candidates = [r["candidate"] for r in log]
+    assert len(set(candidates)) < len(candidates), "Experiment II revisits candidates"
+    sentences = [r["sentence"] for r in log]
+    assert len(set(sentences)) == len(sentences), "every answer is a different sentence"
+    assert all(r["observation"]["words"] for r in log)
+
+
+def test_vocabulary_grew_online(mini):
+    out, result = mini
+    log = [json.loads(line) for line in open(out / "observations.jsonl")]
+    seen: set[str] = set()
+    sizes = []
+    for r in log:
+        seen |= set(r["observation"]["words"])
+        sizes.append(len(seen))
+    assert sizes[0] < sizes[-1] == result["vocabulary"]
+
+
+def test_stopping_step():
+    assert stopping_step([5.0, 0.5, 0.4, 0.3, 2.0], threshold=1.0, patience=3) == 4
+    assert stopping_step([5.0, 0.5, 2.0, 0.3], threshold=1.0, patience=2) is None
