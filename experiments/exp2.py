@@ -114,18 +114,22 @@ def run_experiment2(
     snapshots: Sequence[int] = SNAPSHOTS,
     stop_below: float | None = None,
     patience: int = 3,
+    revisit: str = "same",
     overwrite: bool = False,
     progress: bool = True,
     tensorboard: bool = True,
 ) -> dict[str, Any]:
     """Run Experiment II into ``out`` and write its figures; returns ``experiment2.json``.
 
-    ``stop_below`` defaults to 10 % of the first step's largest IG. The run is not resumable
+    ``stop_below`` defaults to 10 % of the first step's largest IG. ``revisit="same"`` (the
+    default) gives each candidate its own sentence, said again on a revisit, which is how we
+    read the paper's "a different sentence is provided for each candidate point";
+    ``"new"`` draws a new sentence at every visit. The run is not resumable
     here (the per-step figures need every step in one process); use ``spcoae explore
     --resume`` on the folder to continue the exploration itself.
     """
     corpus = load_sentences(sentences)
-    teacher = functools.partial(SentenceTeacher, sentences=corpus, seed=seed)
+    teacher = functools.partial(SentenceTeacher, sentences=corpus, seed=seed, revisit=revisit)
     views: dict[int, LearnedView] = {}
     paths: dict[int, np.ndarray] = {}
     pmi: dict[int, dict[str, list[list[Any]]]] = {}

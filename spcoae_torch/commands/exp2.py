@@ -13,7 +13,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "exp2",
         help="Experiment II: a person answers with sentences, revisits, 100 steps",
         description="Experiment II of the paper on the built-in six-area flat (or --home): "
-        "each visit is answered with a different real sentence about the room, revisits are "
+        "each candidate is answered with its own real sentence about the room, revisits are "
         "allowed, Experiment II's hyperparameters. Writes learning.png (steps 5, 20, 25, 80), "
         "ig.png, pmi.json, experiment2.json and all of explore's outputs.",
     )
@@ -37,6 +37,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=float,
         default=None,
         help="IG threshold of the stopping rule (default: 10%% of step 1's max IG)",
+    )
+    p.add_argument(
+        "--revisit-sentence",
+        dest="revisit",
+        choices=["same", "new"],
+        default="same",
+        help="what a revisited candidate says: its own sentence again (default, "
+        "the paper's 'a different sentence for each candidate point') or a new one",
     )
     p.add_argument("--threads", type=int, default=None, help="torch CPU threads")
     p.add_argument("--overwrite", action="store_true")

@@ -51,8 +51,10 @@ def test_revisits_and_sentences(mini):
     log = [json.loads(line) for line in open(out / "observations.jsonl")]
     candidates = [r["candidate"] for r in log]
     assert len(set(candidates)) < len(candidates), "Experiment II revisits candidates"
-    sentences = [r["sentence"] for r in log]
-    assert len(set(sentences)) == len(sentences), "every answer is a different sentence"
+    said: dict[int, str] = {}
+    for r in log:  # each candidate has its own sentence, said again on a revisit
+        assert said.setdefault(r["candidate"], r["sentence"]) == r["sentence"]
+    assert len(set(said.values())) == len(said), "a different sentence at each candidate"
     assert all(r["observation"]["words"] for r in log)
 
 
