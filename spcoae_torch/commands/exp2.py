@@ -28,6 +28,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--planner", default="ig", help="ig or ig-cost (any planner name works)")
+    p.add_argument(
+        "--ig-form", dest="ig_form", choices=["paper", "conditional", "bayes"], default="paper"
+    )
     p.add_argument("--particles", type=int, default=1000)
     p.add_argument("--pseudo", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
@@ -69,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         sentences=args.sentences,
         steps=args.steps,
         planner=args.planner,
+        ig_form=args.ig_form,
         particles=args.particles,
         pseudo=args.pseudo,
         seed=args.seed,
