@@ -11,7 +11,8 @@ planner with pseudo-utterances as long as utterances seen so far. Composes
 - ``ig.png``: IG per step over the candidates (max, min, mean ± standard deviation);
 - ``pmi.json``: the top words of every position distribution of the best particle, per step;
 - ``experiment2.json``: the summary plus the step at which the IG stopping rule would have
-  stopped (the largest IG below ``stop_below`` for ``patience`` consecutive steps).
+  stopped (the largest IG below ``stop_below``, by default 10 % of the largest IG seen so far,
+  for ``patience`` consecutive steps).
 """
 
 from __future__ import annotations
@@ -39,12 +40,23 @@ from spcoae_torch.session import explore  # noqa: E402
 SNAPSHOTS = (5, 20, 25, 80)
 
 
-def stopping_step(ig_max: Sequence[float], threshold: float, patience: int = 3) -> int | None:
-    """The step at which the rule stops: the ``patience``-th consecutive step whose largest IG
-    is below ``threshold`` (1-based), or None if it never would."""
-    streak = 0
+def stopping_step(
+    ig_max: Sequence[float],
+    threshold: float | None = None,
+    patience: int = 3,
+    fraction: float = 0.1,
+) -> int | None:
+    """The step (1-based) at which the IG stopping rule stops, or None if it never would.
+
+    The rule stops at the ``patience``-th consecutive step whose largest IG is below the
+    threshold: ``threshold`` if given, else ``fraction`` of the largest IG seen so far (an
+    online rule: it needs nothing from the future).
+    """
+    streak, peak = 0, -np.inf
     for step, value in enumerate(ig_max, 1):
-        streak = streak + 1 if value < threshold else 0
+        peak = max(peak, value)
+        limit = threshold if threshold is not None else fraction * peak
+        streak = streak + 1 if value < limit else 0
         if streak >= patience:
             return step
     return None
@@ -122,7 +134,7 @@ def run_experiment2(
 ) -> dict[str, Any]:
     """Run Experiment II into ``out`` and write its figures; returns ``experiment2.json``.
 
-    ``stop_below`` defaults to 10 % of the first step's largest IG. ``revisit="same"`` (the
+    ``stop_below`` defaults to 10 % of the largest IG seen so far. ``revisit="same"`` (the
     default) gives each candidate its own sentence, said again on a revisit, which is how we
     read the paper's "a different sentence is provided for each candidate point";
     ``"new"`` draws a new sentence at every visit. The run is not resumable
@@ -173,12 +185,12 @@ def run_experiment2(
         for r in csv.DictReader(open(folder.path / "steps.csv"))
     ]
     ig_max = [r["ig_max"] for r in rows]
-    threshold = stop_below if stop_below is not None else 0.1 * ig_max[0]
     result = {
         **summary,
-        "stop_below": threshold,
+        "stop_below": stop_below if stop_below is not None else "10% of the running max",
         "patience": patience,
-        "stopping_step": stopping_step(ig_max, threshold, patience),
+        "stopping_step": stopping_step(ig_max, stop_below, patience),
+        "revisit": revisit,
         "vocabulary": seen[0].filter.model.component("words").vocabulary_size,
         "sentences": corpus.source,
         "snapshots": sorted(views),

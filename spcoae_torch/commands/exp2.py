@@ -39,7 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         dest="stop_below",
         type=float,
         default=None,
-        help="IG threshold of the stopping rule (default: 10%% of step 1's max IG)",
+        help="IG threshold of the stopping rule (default: 10%% of the largest IG seen so far)",
     )
     p.add_argument(
         "--revisit-sentence",

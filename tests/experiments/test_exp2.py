@@ -72,3 +72,5 @@ def test_vocabulary_grew_online(mini):
 def test_stopping_step():
     assert stopping_step([5.0, 0.5, 0.4, 0.3, 2.0], threshold=1.0, patience=3) == 4
     assert stopping_step([5.0, 0.5, 2.0, 0.3], threshold=1.0, patience=2) is None
+    # by default 10 % of the running maximum: 0.0 at step 1 never counts as converged
+    assert stopping_step([0.0, 2.0, 0.3, 0.1, 0.15, 0.1, 0.1]) == 6
