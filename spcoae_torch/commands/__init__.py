@@ -9,4 +9,6 @@ COMMAND_MODULES: list[str] = [
     "spcoae_torch.commands.show_env",
     "spcoae_torch.commands.explore",
     "spcoae_torch.commands.exp2",
+    "spcoae_torch.commands.exp1",
+    "spcoae_torch.commands.prelim",
 ]

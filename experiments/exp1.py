@@ -1,0 +1,151 @@
+"""Experiment I (paper, "Experiment I: Simulator environments"): methods x homes x trials.
+
+Every run is :func:`spcoae_torch.session.explore` with the paper's settings (R = 1000, J = 10,
+α = 1.0, β = 0.01, γ = 0.1, m0 = 0, κ0 = 0.001, V0 = diag(1.5, 1.5), ν0 = 4.0, K = L = 10,
+η = 0.005, every candidate visited once), changed only where a method says so
+(:mod:`experiments.methods`) or where asked (``particles``, ``pseudo``, ``steps``).
+
+Seeds: trial k of every method on every home has seed k (k = 0 .. trials - 1), the seed of
+the particle filter (the explorer's own generator, used by Random, gets k + 1). The methods
+thus share their seeds trial by trial, as comparisons paired by trial need; homes differ by
+their maps, not their seeds.
+
+Outputs in ``out``: ``plan.json``, ``runs/<home>/<method>/trial<k>/`` (one explore folder
+each) and everything :func:`experiments.aggregate.aggregate` writes.
+"""
+
+from __future__ import annotations
+
+import json
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from experiments.aggregate import aggregate
+from experiments.homes import Home, resolve_homes
+from experiments.methods import PAPER_METHODS, Method, parse_methods
+from experiments.results import load_results
+from experiments.runner import Run, run_all, run_folder, status
+from spcoae_torch.errors import UserError
+from spcoae_torch.session import configure
+
+#: The paper's trials per home.
+TRIALS = 10
+
+
+def plan_exp1(
+    out: str | Path,
+    homes: Sequence[Home],
+    methods: Sequence[Method],
+    *,
+    trials: int = TRIALS,
+    mode: str = "grid",
+    particles: int = 1000,
+    pseudo: int = 10,
+    steps: int | None = None,
+    device: str = "cpu",
+) -> list[Run]:
+    """Every run of the experiment, home by home, method by method, trial by trial."""
+    if trials < 1:
+        raise UserError(f"--trials must be >= 1, got {trials}")
+    runs = []
+    for home in homes:
+        for method in methods:
+            for trial in range(trials):
+                config = configure(
+                    env=home.spec,
+                    mode=mode,
+                    particles=particles,
+                    pseudo=pseudo,
+                    steps=steps,
+                    device=device,
+                    seed=trial,
+                    **method.overrides(),
+                )
+                folder = run_folder(out, home, method.folder, trial)
+                runs.append(Run(home, method.folder, trial, folder, config))
+    return runs
+
+
+def run_exp1(
+    out: str | Path,
+    *,
+    homes: str | Path | Sequence[Home],
+    methods: str | Sequence[str] | Sequence[Method] = PAPER_METHODS,
+    trials: int = TRIALS,
+    mode: str = "grid",
+    particles: int = 1000,
+    pseudo: int = 10,
+    steps: int | None = None,
+    device: str = "cpu",
+    workers: int = 1,
+    threads: int = 1,
+    progress: bool = True,
+    aggregate_only: bool = False,
+    pictures: bool = True,
+) -> list[dict[str, Any]]:
+    """Run (or resume) Experiment I into ``out`` and write its outputs; returns the table rows.
+
+    ``homes`` is an ``--homes`` value (:func:`experiments.homes.resolve_homes`) or homes;
+    ``methods`` method specs or :class:`Method` s. ``aggregate_only`` writes the outputs from
+    the runs already finished without running anything.
+    """
+    out = Path(out)
+    home_list = resolve_homes(homes) if isinstance(homes, str | Path) else list(homes)
+    method_list = as_methods(methods)
+    runs = plan_exp1(
+        out,
+        home_list,
+        method_list,
+        trials=trials,
+        mode=mode,
+        particles=particles,
+        pseudo=pseudo,
+        steps=steps,
+        device=device,
+    )
+    for run in runs:
+        status(run)  # a folder holding other settings is refused before anything is written
+    out.mkdir(parents=True, exist_ok=True)
+    plan = {
+        "homes": [vars(h) for h in home_list],
+        "methods": [m.name for m in method_list],
+        "trials": trials,
+        "mode": mode,
+        "particles": particles,
+        "pseudo": pseudo,
+        "steps": steps,
+        "seeds": "trial k has seed k for every method and home",
+    }
+    (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
+    _check_homes(home_list, mode)
+    if not aggregate_only:
+        run_all(runs, workers=workers, threads=threads, progress=progress)
+    results = load_results(runs)
+    if not results:
+        raise UserError(f"{out}: no finished run to aggregate")
+    return aggregate(results, method_list, home_list, out, mode=mode, pictures=pictures)
+
+
+def as_methods(methods: str | Sequence[str] | Sequence[Method]) -> list[Method]:
+    """Methods from a comma-separated string, specs or :class:`Method` s."""
+    if isinstance(methods, str):
+        return parse_methods(methods)
+    if all(isinstance(m, Method) for m in methods):
+        return list(methods)  # type: ignore[arg-type]
+    return parse_methods([str(m) for m in methods])
+
+
+def _check_homes(homes: Sequence[Home], mode: str) -> None:
+    """Load every home once here, so that a bad spec fails before any run starts and each
+    home's warnings (candidates left out) are shown once."""
+    from spcoae_torch.envs import EnvError, load_environment
+
+    for home in homes:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("default")
+                load_environment(home.spec, mode=mode)
+        except EnvError as error:
+            raise UserError(f"home {home.name}: {error}") from None

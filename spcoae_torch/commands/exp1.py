@@ -1,0 +1,86 @@
+"""``spcoae exp1``: the paper's Experiment I, methods x homes x trials, resumable."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from spcoae_torch.errors import UserError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "exp1",
+        help="Experiment I: compare exploration methods over homes and trials",
+        description="Experiment I of the paper: every method explores every home once per "
+        "trial (trial k has seed k for every method), with the paper's settings (R=1000, "
+        "J=10, eta=0.005, every candidate once). Writes runs/<home>/<method>/trial<k>/, "
+        "table.csv/.md (the paper's Table 1), table_by_home.csv, curves.csv and curves/*.png, "
+        "efficiency.png and stats.csv (NMS, LSR; Welch's t-test, Bonferroni), and "
+        "pictures/<home>.png. Rerunning resumes: finished runs are not run again.",
+    )
+    p.add_argument(
+        "--homes",
+        required=True,
+        help="a folder of SIGVerse homes, a home (3LDK_05 or its folder), default:N (N "
+        "generated homes), home=SPEC (one environment spec, e.g. home=default:11), or a "
+        "comma-separated list of these",
+    )
+    p.add_argument("--mode", choices=["grid", "spoken", "teaching"], default="grid")
+    p.add_argument("--trials", type=int, default=10, help="trials per home (default 10)")
+    p.add_argument(
+        "--methods",
+        default="ig,ig-cost,random,nearest,ig-min",
+        help="comma-separated PLANNER[:FORM][@R=N][@J=N][@eta=X], e.g. ig:bayes, "
+        "entropy@R=100 (default: the paper's five, ig,ig-cost,random,nearest,ig-min)",
+    )
+    p.add_argument("--particles", type=int, default=1000, help="particles R (default 1000)")
+    p.add_argument("--pseudo", type=int, default=10, help="pseudo-observations J (default 10)")
+    p.add_argument(
+        "--steps", type=int, default=None, help="cap on steps per run (default: all candidates)"
+    )
+    p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads per process (default 1)")
+    p.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    p.add_argument("--out", type=Path, required=True, help="the experiment's folder")
+    p.add_argument(
+        "--aggregate-only",
+        action="store_true",
+        help="only write the tables and figures from the runs already finished",
+    )
+    p.add_argument("--no-pictures", dest="pictures", action="store_false")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def check_counts(args: argparse.Namespace) -> None:
+    """Refuse non-positive counts before anything starts."""
+    for name in ("trials", "workers", "threads", "particles", "pseudo", "steps"):
+        value = getattr(args, name, None)
+        if value is not None and value < 1:
+            raise UserError(f"--{name} must be >= 1, got {value}")
+
+
+def run(args: argparse.Namespace) -> int:
+    from experiments.exp1 import run_exp1
+
+    check_counts(args)
+    rows = run_exp1(
+        args.out,
+        homes=args.homes,
+        methods=args.methods,
+        trials=args.trials,
+        mode=args.mode,
+        particles=args.particles,
+        pseudo=args.pseudo,
+        steps=args.steps,
+        device=args.device,
+        workers=args.workers,
+        threads=args.threads,
+        progress=not args.quiet,
+        aggregate_only=args.aggregate_only,
+        pictures=args.pictures,
+    )
+    print((args.out / "table.md").read_text(encoding="utf-8"), end="")
+    print(f"{args.out}: {sum(r['runs'] for r in rows)} runs aggregated")
+    return 0
