@@ -201,8 +201,13 @@ class BagOfWords(Component):
         return counts.reshape(*batch, R, G)
 
     def entropy(self, stats: Stats) -> Tensor:
-        """Entropy of Dir(t_l + β) over the current vocabulary, per slot ``[.., R, L]``."""
+        """Entropy of Dir(t_l + β) over the current vocabulary, per slot ``[.., R, L]``.
+
+        Before any word is known (``G = 0``) there is no parameter: the entropy is 0.
+        """
         a = self._pad(stats["counts"]) + self.beta
+        if a.shape[-1] == 0:
+            return a.sum(-1)
         return torch.distributions.Dirichlet(a, validate_args=False).entropy()
 
     def enumerate_support(self, *, device: torch.device, dtype: torch.dtype) -> Tensor | None:

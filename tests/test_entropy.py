@@ -47,3 +47,10 @@ def test_dirichlet_entropies_match_scipy():
         + stats.dirichlet([0.5 / 3] * 3).entropy()
     )
     assert float(prior.entropy(n_ci)[0]) == pytest.approx(expected, rel=1e-10)
+
+
+def test_word_entropy_before_any_word_is_zero():
+    words = BagOfWords(0.3)
+    empty = words.init_stats(4, 3, device=torch.device("cpu"), dtype=F64)
+    h = words.entropy(empty)
+    assert h.shape == (4, 3) and torch.equal(h, torch.zeros(4, 3, dtype=F64))
