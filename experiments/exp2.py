@@ -31,7 +31,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from spcoae_torch.explorer import Explorer, Step  # noqa: E402
-from spcoae_torch.figures import draw_learned, figure_grid  # noqa: E402
+from spcoae_torch.figures import figure_grid  # noqa: E402
 from spcoae_torch.monitor import LearnedView, learned_view  # noqa: E402
 from spcoae_torch.run_store import RunFolder  # noqa: E402
 from spcoae_torch.sentences import SentenceTeacher, load_sentences  # noqa: E402
@@ -94,20 +94,7 @@ def learning_figure(
     """The learned model at each snapshot step, ellipses labelled with top-5 PMI words."""
     fig, axes = figure_grid(len(views))
     for ax, (step, view) in zip(axes, sorted(views.items()), strict=True):
-        labels = {
-            row: "\n".join(w for w, _ in view.words.get(k, [])) for row, k in enumerate(view.slots)
-        }
-        draw_learned(
-            ax,
-            explorer.env,
-            view.concepts,
-            view.means,
-            view.covariances,
-            view.slot_concepts,
-            path=paths[step],
-            labels=labels,
-            title=f"step {step}",
-        )
+        view.draw(ax, explorer.env, path=paths[step], title=f"step {step}")
     fig.tight_layout()
     return fig
 

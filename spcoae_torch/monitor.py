@@ -99,6 +99,34 @@ class LearnedView:
     slot_concepts: np.ndarray  # [K'] the most associated concept of each
     words: dict[int, list[tuple[str, float]]]  # top PMI words per slot (if words are learned)
 
+    def draw(
+        self,
+        ax: plt.Axes,
+        env: Any,
+        *,
+        top: int = 5,
+        path: np.ndarray | None = None,
+        visited: np.ndarray | None = None,
+        title: str = "",
+    ) -> None:
+        """Draw it on ``ax`` over ``env``'s map, each ellipse labelled with ``top`` words."""
+        labels = {
+            row: "\n".join(w for w, _ in self.words.get(k, [])[:top])
+            for row, k in enumerate(self.slots)
+        }
+        draw_learned(
+            ax,
+            env,
+            self.concepts,
+            self.means,
+            self.covariances,
+            self.slot_concepts,
+            path=path,
+            labels=labels,
+            visited=visited,
+            title=title,
+        )
+
 
 def learned_view(explorer: Explorer, top: int = 5) -> LearnedView:
     """The best particle's concepts, position distributions and PMI words."""
@@ -133,20 +161,12 @@ def learned_view(explorer: Explorer, top: int = 5) -> LearnedView:
 
 def learned_figure(explorer: Explorer, title: str = "") -> plt.Figure:
     """The map with the best particle's concepts, position distributions and the path."""
-    view = learned_view(explorer)
-    labels = {
-        row: "\n".join(w for w, _ in view.words.get(k, [])[:3]) for row, k in enumerate(view.slots)
-    }
     fig, ax = plt.subplots(figsize=(7, 7))
-    draw_learned(
+    learned_view(explorer).draw(
         ax,
         explorer.env,
-        view.concepts,
-        view.means,
-        view.covariances,
-        view.slot_concepts,
+        top=3,
         path=np.asarray(explorer.state.path),
-        labels=labels,
         visited=explorer.state.visited,
         title=title,
     )

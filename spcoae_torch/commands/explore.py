@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from spcoae_torch.commands.options import add_threads, apply_threads
 from spcoae_torch.errors import UserError
 
 
@@ -90,12 +91,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-tensorboard", dest="tensorboard", action="store_false")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument(
-        "--threads",
-        type=int,
-        default=None,
-        help="torch CPU threads (default: torch's; use 1 when other jobs share the cores)",
-    )
+    add_threads(p)
     p.set_defaults(func=run)
 
 
@@ -119,14 +115,9 @@ OPTION_KEYS = (
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
     from spcoae_torch.session import configure, explore
 
-    if args.threads is not None:
-        if args.threads < 1:
-            raise UserError(f"--threads must be >= 1, got {args.threads}")
-        torch.set_num_threads(args.threads)
+    apply_threads(args)
 
     options = {k: getattr(args, k) for k in OPTION_KEYS if getattr(args, k) is not None}
     if args.resume is not None:
