@@ -16,16 +16,17 @@ form            weights ``v_r``               ``f_r(S)``                  denomi
 ``bayes``       ``q_r ∝ ω_r p(x_a | Z^r)``   ``p(x_a, S | Z^r)``          ``ω``
 =============== ============================ ============================ ====================
 
-Their limits (``R -> ∞``, expectation over the draws), per pseudo-observation:
+Their expectations given the particles, per pseudo-observation, with ``p_r(S) = p(S | x_a, Z^r)``
+and ``p̄_w = Σ_r w_r p_r`` (all three are sums of KL divergences):
 
-- ``conditional``: the mutual information ``I(Z; S | x_a)`` under the joint
-  ``ω_r p(S | x_a, Z^r)``: never negative (the lab's public code computes this one);
-- ``bayes``: the expected KL of Eq. KL_max with ``x_a`` fixed,
-  ``E_{S | x_a} KL(p(Z | x_a, S) || p(Z))``, equal to ``conditional`` under ``q`` plus
-  ``KL(q || ω)``: it also values what the position alone reveals; never negative;
-- ``paper``: Eq. draw_Z_X_a literally, equal to ``conditional`` under ``q`` minus ``KL(ω || q)``
-  in expectation over ``ω``: negative where the particles disagree about the density of
-  ``x_a`` itself more than about the words heard there.
+- ``conditional`` = ``Σ_r ω_r KL(p_r || p̄_ω)``: the mutual information between the particle
+  and the words heard at ``x_a``; never negative (the lab's public code computes this one);
+- ``bayes`` = ``Σ_r q_r KL(p_r || p̄_q) + KL(q || ω)``: the expected KL of Eq. KL_max with
+  ``x_a`` fixed, ``E_{S | x_a} KL(p(Z | x_a, S) || p(Z))``, i.e. ``conditional`` under ``q``
+  plus what the position alone reveals; never negative;
+- ``paper`` = ``Σ_r ω_r KL(p_r || p̄_q) − KL(ω || q)``: Eq. draw_Z_X_a literally; negative
+  where the particles disagree about the density of ``x_a`` itself (``KL(ω || q)``) more than
+  about the words heard there (e.g. far from every observation).
 
 Scale: the sum over ``j`` is kept (not an average), as in Algorithm 2, because the paper's
 ``η = 0.005`` per cell is traded against it (``WithTravelCost``); ``normalise=True`` divides by

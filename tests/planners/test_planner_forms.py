@@ -146,3 +146,32 @@ def test_sample_mode_is_reproducible_from_the_generator():
     first = planner.score(model, state, cand, generator=torch.Generator().manual_seed(9))
     again = planner.score(model, state, cand, generator=torch.Generator().manual_seed(9))
     torch.testing.assert_close(first, again, rtol=0, atol=0)
+
+
+def test_forms_are_sums_of_kl_divergences():
+    """With p_r = p(S | x_a, Z^r) and p̄_w = Σ_r w_r p_r (the module docstring):
+    conditional = Σ ω_r KL(p_r || p̄_ω), bayes = Σ q_r KL(p_r || p̄_q) + KL(q || ω),
+    paper = Σ ω_r KL(p_r || p̄_q) − KL(ω || q)."""
+    model, state, candidates = random_state(0)
+    w = state.normalized_weights()
+    words = torch.eye(3, dtype=DTYPE)
+    for x in candidates[:4]:
+        lpx = log_px(model, state, x)
+        q = torch.softmax(w.log() + lpx, 0)
+        terms = model.log_joint(
+            state.n_ci, state.stats, {"position": x.expand(3, 1, 2), "words": words[:, None]}
+        )  # [V, R, L, K]
+        p = (torch.logsumexp(terms.flatten(-2), -1) - lpx).exp().T  # p_r(v): [R, V]
+        p_w, p_q = w @ p, q @ p
+        kl_w = (p * (p.log() - p_w.log())).sum(-1)  # KL(p_r || p̄_ω) [R]
+        kl_q = (p * (p.log() - p_q.log())).sum(-1)  # KL(p_r || p̄_q) [R]
+        expected = {
+            "conditional": float(w @ kl_w),
+            "bayes": float(q @ kl_q) + kl(q, w),
+            "paper": float(w @ kl_q) - kl(w, q),
+        }
+        for form, value in expected.items():
+            got = InformationGain(form, mode="exact", normalise=True).score(
+                model, state, {"position": x[None]}
+            )
+            assert float(got) == pytest.approx(value, rel=1e-9, abs=1e-12), form
