@@ -53,15 +53,14 @@ def plan_exp1(
     for home in homes:
         for method in methods:
             for trial in range(trials):
+                base = dict(particles=particles, pseudo=pseudo)
                 config = configure(
                     env=home.spec,
                     mode=mode,
-                    particles=particles,
-                    pseudo=pseudo,
                     steps=steps,
                     device=device,
                     seed=trial,
-                    **method.overrides(),
+                    **{**base, **method.overrides()},  # a method's @R= / @J= win
                 )
                 folder = run_folder(out, home, method.folder, trial)
                 runs.append(Run(home, method.folder, trial, folder, config))

@@ -289,3 +289,18 @@ def test_on_a_sigverse_home(tmp_path):
     assert [r["runs"] for r in rows] == [1, 1]
     assert (tmp_path / "pictures" / "3LDK_03.png").is_file()
     assert (tmp_path / "runs" / "3LDK_03" / "nearest" / "trial0" / "summary.json").is_file()
+
+
+def test_a_method_particle_override_wins(tmp_path):
+    from experiments.exp1 import plan_exp1
+    from experiments.homes import resolve_homes
+    from experiments.methods import parse_method
+
+    runs = plan_exp1(
+        tmp_path,
+        resolve_homes("home=default:11"),
+        [parse_method("entropy@R=100"), parse_method("ig")],
+        trials=1,
+        particles=1000,
+    )
+    assert [r.config["particles"] for r in runs] == [100, 1000]
