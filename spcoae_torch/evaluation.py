@@ -41,6 +41,28 @@ def predictive_assignments(
     return torch.cat(concepts).T, torch.cat(positions).T
 
 
+def padded_assignments(
+    model: SpatialConceptModel,
+    state: ParticleState,
+    given: Mapping[str, Tensor],
+    observed_candidates: list[int],
+) -> tuple[Tensor, Tensor]:
+    """Predictive padding: ``(concepts [R, A], positions [R, A])`` of every candidate.
+
+    A candidate already observed keeps the assignment of its latest observation
+    (``observed_candidates`` is the candidate of each observation, in order); the others get
+    :func:`predictive_assignments`.
+    """
+    pad_c, pad_i = predictive_assignments(model, state, given)
+    latest: dict[int, int] = {a: n for n, a in enumerate(observed_candidates)}
+    if latest:
+        cand = torch.tensor(list(latest), device=pad_c.device)
+        obs = torch.tensor(list(latest.values()), device=pad_c.device)
+        pad_c[:, cand] = state.concepts[:, obs]
+        pad_i[:, cand] = state.positions[:, obs]
+    return pad_c, pad_i
+
+
 def learning_scores(
     model: SpatialConceptModel,
     state: ParticleState,
@@ -58,18 +80,10 @@ def learning_scores(
     """
     truth_t = torch.as_tensor(truth, device=weights.device)
     observed = torch.as_tensor(observed_candidates, device=weights.device, dtype=torch.long)
-    concepts, positions = state.concepts, state.positions  # [R, N]
-    scores = {
-        "ari_C": weighted_ari(truth_t[observed], concepts, weights),
-        "ari_i": weighted_ari(truth_t[observed], positions, weights),
+    pad_c, pad_i = padded_assignments(model, state, given, observed_candidates)
+    return {
+        "ari_C": weighted_ari(truth_t[observed], state.concepts, weights),
+        "ari_i": weighted_ari(truth_t[observed], state.positions, weights),
+        "ari_C_padded": weighted_ari(truth_t, pad_c, weights),
+        "ari_i_padded": weighted_ari(truth_t, pad_i, weights),
     }
-    pad_c, pad_i = predictive_assignments(model, state, given)
-    latest: dict[int, int] = {a: n for n, a in enumerate(observed_candidates)}
-    if latest:
-        cand = torch.tensor(list(latest), device=weights.device)
-        obs = torch.tensor(list(latest.values()), device=weights.device)
-        pad_c[:, cand] = concepts[:, obs]
-        pad_i[:, cand] = positions[:, obs]
-    scores["ari_C_padded"] = weighted_ari(truth_t, pad_c, weights)
-    scores["ari_i_padded"] = weighted_ari(truth_t, pad_i, weights)
-    return scores

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 
 from models.bag_of_words import BagOfWords
-from spcoae_torch.evaluation import learning_scores, predictive_assignments
+from spcoae_torch.evaluation import learning_scores, padded_assignments
 from spcoae_torch.explorer import Explorer, Step
 from spcoae_torch.figures import draw_learned
 from spcoae_torch.pmi import top_words
@@ -132,12 +132,10 @@ def learned_view(explorer: Explorer, top: int = 5) -> LearnedView:
     """The best particle's concepts, position distributions and PMI words."""
     pf = explorer.filter
     best = pf.best_particle()
-    concepts, _ = predictive_assignments(pf.model, pf.state, explorer.given_candidates)
-    concepts = concepts[best].clone()
-    history = explorer.history
-    if history:
-        latest = {a: n for n, a in enumerate(history)}
-        concepts[list(latest)] = pf.state.concepts[best, list(latest.values())]
+    concepts, _ = padded_assignments(
+        pf.model, pf.state, explorer.given_candidates, explorer.history
+    )
+    concepts = concepts[best]
     means = pf.posterior_means()
     n_ci = pf.state.n_ci[best]
     slots = torch.nonzero(n_ci.sum(0) > 0).flatten().tolist()
