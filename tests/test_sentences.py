@@ -6,13 +6,13 @@ from __future__ import annotations
 import collections
 import io
 import json
-import os
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from shared_data import HOMES, need
 
 from spcoae_torch.envs import load_environment
 from spcoae_torch.paths import room_sentences_root, sigverse_root
@@ -29,7 +29,6 @@ from spcoae_torch.sentences import (
 )
 from spcoae_torch.text import SentencePipeline
 
-HOMES = ("3LDK_01", "3LDK_02", "3LDK_03", "3LDK_04", "3LDK_05")
 #: The corpus's table (shared/datasets/room_sentences/README.md): captions, images.
 CORPUS_TABLE = {
     "bathroom": (598, 184),
@@ -44,16 +43,6 @@ CORPUS_TABLE = {
     "closet": (5, 5),
     "laundry": (3, 2),
 }
-
-
-def need(path: Path, what: str) -> Path:
-    """``path``, or a skip (a failure when ``SPCOAE_REQUIRE_DATA`` is set) when it is absent."""
-    if not path.exists():
-        reason = f"{what} is not at {path}"
-        if os.environ.get("SPCOAE_REQUIRE_DATA", "").strip() not in ("", "0", "false", "no"):
-            pytest.fail(f"{reason} -- required because SPCOAE_REQUIRE_DATA is set")
-        pytest.skip(reason)
-    return path
 
 
 @pytest.fixture(scope="module")

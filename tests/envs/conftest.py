@@ -1,41 +1,14 @@
-"""Fixtures for the environment tests: small maps written on the fly, and the shared SIGVerse
-data (skipped with a reason when absent; ``SPCOAE_REQUIRE_DATA=1`` makes it required)."""
+"""Fixtures for the environment tests: small maps written on the fly (the shared SIGVerse data's
+``sigverse_dir`` is in the tests' root ``conftest.py``)."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pytest
 from PIL import Image
-
-from spcoae_torch.paths import sigverse_root
-
-HOMES = ("3LDK_01", "3LDK_02", "3LDK_03", "3LDK_04", "3LDK_05")
-
-
-def data_required() -> bool:
-    """Whether CI asked for the shared data (``SPCOAE_REQUIRE_DATA`` set and not 0)."""
-    return os.environ.get("SPCOAE_REQUIRE_DATA", "").strip() not in ("", "0", "false", "no")
-
-
-@pytest.fixture(scope="session")
-def sigverse_dir() -> Path:
-    """The SIGVerse 3LDK folder with its five homes; skips (or fails, when required) if it is
-    missing."""
-    root = sigverse_root()
-    missing = [home for home in HOMES if not (root / home / "map").is_dir()]
-    if missing:
-        reason = (
-            f"the SIGVerse 3LDK data is not at {root} (missing {', '.join(missing)}); set "
-            "SPCOAE_SIGVERSE to its folder"
-        )
-        if data_required():
-            pytest.fail(f"{reason} -- required because SPCOAE_REQUIRE_DATA is set")
-        pytest.skip(reason)
-    return root
 
 
 @pytest.fixture

@@ -8,6 +8,7 @@ import json
 import networkx as nx
 import numpy as np
 import pytest
+from shared_data import HOMES
 
 from spcoae_torch.envs import (
     DatasetError,
@@ -20,7 +21,6 @@ from spcoae_torch.envs import (
 from spcoae_torch.envs.occupancy import FREE, OCCUPIED
 from spcoae_torch.envs.travel import main_component, nodes_at, travel_graph
 
-HOMES = ("3LDK_01", "3LDK_02", "3LDK_03", "3LDK_04", "3LDK_05")
 #: Measured with the default rule (0.8 m lattice through (0, 0), 0.5 m clearance) and written
 #: into docs/environments.md: grid-mode candidates, teaching points, places with no candidate.
 DOCUMENTED = {

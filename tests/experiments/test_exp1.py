@@ -21,7 +21,6 @@ from experiments.runner import run_all, status
 from experiments.stats import STATS_COLUMNS, pairwise, welch
 from spcoae_torch.cli import main
 from spcoae_torch.errors import UserError
-from spcoae_torch.paths import sigverse_root
 
 HOME = "home=default:11"  # the generated home of seed 11: 6 rooms, 44 candidates
 MINI = dict(
@@ -268,13 +267,8 @@ def _cells(c: float, i: float, travel: float) -> dict:
 # -- on a SIGVerse home (skips without the shared data unless SPCOAE_REQUIRE_DATA is set) -------
 
 
-def test_on_a_sigverse_home(tmp_path):
-    home = sigverse_root() / "3LDK_03"
-    if not (home / "map").is_dir():
-        reason = f"the SIGVerse data is not at {sigverse_root()} (set SPCOAE_SIGVERSE)"
-        if os.environ.get("SPCOAE_REQUIRE_DATA", "").strip() not in ("", "0", "false", "no"):
-            pytest.fail(reason + " -- required because SPCOAE_REQUIRE_DATA is set")
-        pytest.skip(reason)
+def test_on_a_sigverse_home(tmp_path, sigverse_dir):
+    home = sigverse_dir / "3LDK_03"
     torch.set_num_threads(1)
     rows = run_exp1(
         tmp_path,

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import json
-import os
 
 import pytest
 import torch
@@ -13,7 +12,6 @@ import torch
 from experiments.prelim import PATTERNS, TABLE_COLUMNS, parse_patterns, run_prelim
 from spcoae_torch.cli import main
 from spcoae_torch.errors import UserError
-from spcoae_torch.paths import sigverse_root
 
 MINI = dict(home="default:11", patterns="C,G,H", trials=2, steps=5, progress=False)
 
@@ -88,15 +86,16 @@ def test_the_papers_patterns():
             parse_patterns(bad)
 
 
-def test_on_a_sigverse_home(tmp_path):
-    home = sigverse_root() / "3LDK_03"
-    if not (home / "map").is_dir():
-        reason = f"the SIGVerse data is not at {sigverse_root()} (set SPCOAE_SIGVERSE)"
-        if os.environ.get("SPCOAE_REQUIRE_DATA", "").strip() not in ("", "0", "false", "no"):
-            pytest.fail(reason + " -- required because SPCOAE_REQUIRE_DATA is set")
-        pytest.skip(reason)
+def test_on_a_sigverse_home(tmp_path, sigverse_dir):
     torch.set_num_threads(1)
-    rows = run_prelim(tmp_path, home="3LDK_03", patterns="G,H", trials=1, steps=3, progress=False)
+    rows = run_prelim(
+        tmp_path,
+        home=str(sigverse_dir / "3LDK_03"),
+        patterns="G,H",
+        trials=1,
+        steps=3,
+        progress=False,
+    )
     assert [r["pattern"] for r in rows] == ["G", "H"]
     assert (tmp_path / "runs" / "3LDK_03" / "H" / "trial0" / "summary.json").is_file()
     assert (tmp_path / "figures" / "E-H.png").is_file()

@@ -17,7 +17,6 @@ from spcoae_torch.envs.features import load_googlenet_features
 from spcoae_torch.factory import paper_model
 from spcoae_torch.hyperparams import Hyperparameters
 from spcoae_torch.observation import Observation
-from spcoae_torch.paths import sigverse_root
 from spcoae_torch.smc import ParticleFilter
 
 F64 = torch.float64
@@ -296,13 +295,10 @@ def test_an_observation_without_features_leaves_vision_untouched():
 
 
 @pytest.fixture(scope="module")
-def home_01():
-    folder = sigverse_root() / "3LDK_01"
-    if not (folder / "googlenet_prob").is_dir():
-        pytest.skip(f"the SIGVerse data is not at {sigverse_root()} (set SPCOAE_SIGVERSE)")
+def home_01(sigverse_dir):
     from spcoae_torch.envs import load_sigverse
 
-    return load_sigverse(folder, mode="teaching")
+    return load_sigverse(sigverse_dir / "3LDK_01", mode="teaching")
 
 
 def test_sigverse_features_load_with_their_shape(home_01):
