@@ -37,13 +37,26 @@ sampled modalities (the vocabulary, for one-word utterances) instead: the expect
 ``sample`` estimate given the particles, without its Monte Carlo error. In ``sample`` mode with
 ``sampler="auto"`` a finite support is used too, to *draw* the ``J`` pseudo-observations from the
 exact ``p(S | x_a, Z^r)`` (the same law as the components' ``sample``, far cheaper);
-``sampler="component"`` always draws through ``Component.sample``.
+``sampler="component"`` always draws through ``Component.sample``. ``sampler="pooled"`` draws
+``J`` pseudo-observations from each of the ``U`` distinct units once per decision (through
+``Component.sample``) and shares them between all candidates and particles, summing the unit
+of each particle's mixture exactly:
+
+    IG_a = Σ_r v_r Σ_m p(m | x_a, Z^r) (1/J) Σ_j log [ f_r(S^{uj}) / Σ_{r'} u_{r'} f_{r'}(S^{uj}) ],
+    u = u(r, m),
+
+which has the same expectation given the particles as Algorithm 2's draws (``S ~ p(S | x_a,
+Z^r)`` is ``m ~ p(m | x_a, Z^r)``, then ``S ~ p(S | m, Z^r)``) with the slot drawn out
+exactly, and common pseudo-observations for every candidate (their comparison is less noisy).
+It draws ``U J`` pseudo-observations instead of ``A R J``: the path for costly modalities
+without a finite support (1000-class pseudo-images, see docs/planners.md).
 
 Cost (sample mode, through ``Component.sample``): ``A R J`` pseudo-observations, each evaluated
 against the ``U`` distinct slot tables of the sampled modalities (``U <= R M``, ``M = L`` for
 words, see :mod:`planners.tables`): ``O(A R J (U + M + E))`` with ``E`` the elements of one
 pseudo-observation (``G`` for a bag of words) plus ``O(A R L K)`` for the mixture weights. Exact
-or support-drawn: ``O(A R V M)`` with ``V`` the support size. Memory: chunks over candidates and
+or support-drawn: ``O(A R V M)`` with ``V`` the support size. Pooled: ``U J`` pseudo-observations
+against ``U`` units once, then ``O(A (R M J M + U J U))``. Memory: chunks over candidates and
 particles keep every intermediate under ``max_elements`` elements (or one candidate's
 ``[R, L, K]`` if larger); a component's ``log_predictive`` may allocate more internally (the
 Pólya word predictive allocates ``[N, U, G]``).
@@ -61,7 +74,8 @@ from planners.tables import PseudoObservationTables, draw_categorical, log_matve
 
 Form = Literal["paper", "conditional", "bayes"]
 Mode = Literal["sample", "exact"]
-Sampler = Literal["auto", "component", "support"]
+Sampler = Literal["auto", "component", "support", "pooled"]
+SAMPLERS: tuple[str, ...] = ("auto", "component", "support", "pooled")
 
 FORMS: tuple[str, ...] = ("paper", "conditional", "bayes")
 
@@ -76,7 +90,8 @@ class InformationGain(Planner):
         normalise: divide by ``J`` (nats per pseudo-observation) instead of the paper's sum.
         sampler: in ``sample`` mode, ``"auto"`` draws from the finite support when there is one
             of at most ``max_support`` values, ``"component"`` always uses ``Component.sample``,
-            ``"support"`` requires the support.
+            ``"support"`` requires the support, ``"pooled"`` draws ``J`` per distinct unit once
+            per decision, shared by all candidates (module docstring).
         max_support: the largest joint support enumerated.
         max_elements: bound on the elements of each intermediate tensor (chunking).
 
@@ -103,8 +118,8 @@ class InformationGain(Planner):
             raise ValueError(f"num_pseudo (J) must be an int >= 1, got {num_pseudo!r}")
         if mode not in ("sample", "exact"):
             raise ValueError(f"mode must be 'sample' or 'exact', got {mode!r}")
-        if sampler not in ("auto", "component", "support"):
-            raise ValueError(f"sampler must be 'auto', 'component' or 'support', got {sampler!r}")
+        if sampler not in SAMPLERS:
+            raise ValueError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
         if not (isinstance(max_support, int) and max_support >= 1):
             raise ValueError(f"max_support must be an int >= 1, got {max_support!r}")
         if not (isinstance(max_elements, int) and max_elements >= 1):
@@ -116,7 +131,7 @@ class InformationGain(Planner):
     def __repr__(self) -> str:
         return (
             f"InformationGain(form={self.form!r}, num_pseudo={self.num_pseudo}, "
-            f"mode={self.mode!r}, normalise={self.normalise})"
+            f"mode={self.mode!r}, sampler={self.sampler!r}, normalise={self.normalise})"
         )
 
     def _score(self, decision: Decision) -> Tensor:
@@ -125,7 +140,7 @@ class InformationGain(Planner):
         R, M, U, J = tables.R, tables.M, tables.U, self.num_pseudo
         A = d.num_candidates
         support = None
-        if self.mode == "exact" or self.sampler != "component":
+        if self.mode == "exact" or self.sampler not in ("component", "pooled"):
             support = tables.support(self.max_support)
             if support is None and (self.mode == "exact" or self.sampler == "support"):
                 names = [c.name for c in tables.sampled]
@@ -137,12 +152,19 @@ class InformationGain(Planner):
         generator = None if self.mode == "exact" else d.require_generator("sampling IG")
         budget = self.max_elements
         lk = tables.L * tables.K if tables.units in ("Ci", "none") else max(tables.L, tables.K)
+        pool = None
         if support is not None:
             values, V = support
             log_lik = tables.unit_log_likelihood(values, V)  # [V, U]
             width = max(V, M, J, lk)
             a_chunk = max(1, min(A, budget // (R * width)))
             r_block = max(1, min(R, budget // (V * M), budget // (a_chunk * width)))
+        elif self.sampler == "pooled":
+            assert generator is not None
+            pool = self._pool(tables, generator)  # [J, U, U]
+            width = max(M * J * M, U * J, lk)
+            a_chunk = max(1, min(A, budget // (R * width)))
+            r_block = max(1, min(R, budget // (a_chunk * width), budget // (M * J * M)))
         else:
             assert generator is not None
             width = max(U, M, tables.event_numel)
@@ -166,6 +188,8 @@ class InformationGain(Planner):
                 out[a0:a1] = self._support_chunk(
                     tables, log_lik, coef, log_px, outer, log_c, generator, r_block
                 )
+            elif pool is not None:
+                out[a0:a1] = self._pooled_chunk(tables, pool, logits, coef, outer, log_c, r_block)
             else:
                 assert generator is not None
                 out[a0:a1] = self._sample_chunk(tables, coef, outer, log_c, generator, r_block)
@@ -245,4 +269,62 @@ class InformationGain(Planner):
             own = log_lik.reshape(A_c, J, R_b, U).gather(-1, index)  # log p(S | m, Z^r)
             num = torch.logsumexp(block.unsqueeze(1) + own, -1)  # log f_r(S): [A_c, J, R_b]
             total = total + ((num - den).mean(1) * outer[:, r0:r1]).sum(-1)
+        return total
+
+    def _pool(self, tables: PseudoObservationTables, generator: torch.Generator) -> Tensor:
+        """``J`` pseudo-observations of every distinct unit (``Component.sample`` of one
+        particle and slot that has it), against every unit: ``log p(S^{u, j} | u')``,
+        ``[J, U, U']``."""
+        J, U = self.num_pseudo, tables.U
+        flat = tables.unit_inverse.reshape(-1)
+        first = torch.full((U,), flat.numel(), dtype=torch.long, device=flat.device)
+        first = first.scatter_reduce(
+            0, flat, torch.arange(flat.numel(), device=flat.device), reduce="amin"
+        )
+        M = tables.unit_inverse.shape[1]
+        rows, units = first // M, first % M  # a (particle, unit) of each distinct unit
+        stats = tables.state.select(rows).stats
+        values = {}
+        for c in tables.sampled:
+            x = c.sample(stats[c.name], tables.unit_to_slot(units, c).expand(J, U), generator)
+            values[c.name] = x.reshape(J * U, *x.shape[2:])  # [J U, *event]
+        return tables.unit_log_likelihood(values, J * U).reshape(J, U, U)
+
+    def _pooled_chunk(
+        self,
+        tables: PseudoObservationTables,
+        pool: Tensor,
+        logits: Tensor,
+        coef: Tensor,
+        outer: Tensor,
+        log_c: Tensor,
+        r_block: int,
+    ) -> Tensor:
+        """Per-observation IG of a chunk of candidates from the shared pool ``[J, U, U]``:
+        ``coef [A_c, R, M]`` -> ``[A_c]``."""
+        A_c, R, M = coef.shape
+        J, U = pool.shape[0], pool.shape[1]
+        den = log_matvec(pool.reshape(1, J * U, U).expand(A_c, -1, -1), log_c)  # [A_c, J U]
+        den = den.reshape(A_c, J, U)
+        draw = softmax(logits)  # p(m | x_a, Z^r): [A_c, R, M]
+        total = torch.zeros(A_c, device=coef.device, dtype=coef.dtype)
+        for r0 in range(0, R, r_block):
+            r1 = min(R, r0 + r_block)
+            units = tables.unit_inverse[r0:r1]  # [R_b, M]
+            # log p(S^{u(r,m), j} | u(r,m')): [R_b, M, J, M']
+            own = pool[:, units[:, :, None], units[:, None, :]].permute(1, 2, 0, 3)
+            o_max = own.amax(-1)  # [R_b, M, J]
+            block = coef[:, r0:r1]
+            c_max = block.amax(-1, keepdim=True)  # [A_c, R_b, 1]
+            product = torch.einsum(
+                "arn,rmjn->armj", (block - c_max).exp(), (own - o_max.unsqueeze(-1)).exp()
+            )
+            num = product.log() + c_max.unsqueeze(-1) + o_max  # log f_r(S): [A_c, R_b, M, J]
+            if not bool(torch.isfinite(num).all()):
+                exact = torch.logsumexp(block[:, :, None, None, :] + own, -1)
+                num = torch.where(torch.isfinite(num), num, exact)
+            ratio = num - den[:, :, units].permute(0, 2, 3, 1)  # [A_c, R_b, M, J]
+            p = draw[:, r0:r1]
+            per = torch.where(p > 0, p * ratio.mean(-1), torch.zeros_like(p)).sum(-1)
+            total = total + (per * outer[:, r0:r1]).sum(-1)
         return total

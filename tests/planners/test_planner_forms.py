@@ -99,7 +99,7 @@ def test_exact_mode_matches_brute_force_on_a_filter_state(form):
     torch.testing.assert_close(value, torch.tensor(reference, dtype=DTYPE), rtol=1e-9, atol=1e-12)
 
 
-@pytest.mark.parametrize("sampler", ["support", "component"])
+@pytest.mark.parametrize("sampler", ["support", "component", "pooled"])
 def test_sampling_agrees_with_exact_within_monte_carlo_error(sampler):
     """The same particles, independent pseudo-observations: |mean − exact| < 3 SE."""
     model, state, candidates = random_state(3)

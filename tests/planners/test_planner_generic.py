@@ -52,12 +52,15 @@ def test_exact_mode_with_a_third_modality_matches_brute_force(attach, form):
     torch.testing.assert_close(value, torch.tensor(reference, dtype=DTYPE), rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.parametrize("sampler", ["component", "pooled"])
 @pytest.mark.parametrize("attach", ["C", "i"])
-def test_component_sampling_with_a_third_modality_agrees_with_exact(attach):
+def test_component_sampling_with_a_third_modality_agrees_with_exact(attach, sampler):
+    """Drawn through ``Component.sample`` per particle, or pooled per distinct unit (l or
+    (l, k)): the mean of 10 seeds within 3 standard errors of the exact sum."""
     model, state, candidates = state_with_flag(attach, seed=1)
     cand = {"position": candidates}
     exact = InformationGain("paper", mode="exact", normalise=True).score(model, state, cand)
-    planner = InformationGain("paper", 40, sampler="component", normalise=True)
+    planner = InformationGain("paper", 40, sampler=sampler, normalise=True)
     draws = torch.stack(
         [
             planner.score(model, state, cand, generator=torch.Generator().manual_seed(s))
