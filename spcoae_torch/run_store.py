@@ -28,7 +28,9 @@ OUTPUTS = (CONFIG, LOG, CHECKPOINT, "steps.csv", "summary.json", "final.png", "t
 
 
 def to_json(value: Any) -> Any:
-    """Plain JSON values from numpy/torch values (arrays become lists)."""
+    """Plain JSON values from numpy/torch values (arrays become lists, paths strings)."""
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
     if isinstance(value, torch.Tensor | np.ndarray):
         return value.tolist()
     if isinstance(value, np.generic):

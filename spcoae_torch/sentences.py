@@ -296,7 +296,7 @@ class SentenceTeacher(Teacher):
         seed: int = 0,
         *,
         revisit: Literal["new", "same"] = "new",
-        include: Sequence[str] = (),
+        include: Sequence[str] | Mapping[str, str] = (),
     ) -> None:
         super().__init__(env, include=include)
         if revisit not in ("new", "same"):

@@ -17,13 +17,15 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from planners.information_gain import SAMPLERS
 from planners.registry import make_planner, planner_options
-from spcoae_torch.envs import Environment, load_environment
+from spcoae_torch.envs import EnvError, Environment, load_environment
 from spcoae_torch.errors import UserError
 from spcoae_torch.explorer import Explorer, Step
 from spcoae_torch.factory import paper_model
 from spcoae_torch.hyperparams import Hyperparameters
 from spcoae_torch.metrics import lsr, nms
+from spcoae_torch.modalities import check_modalities, extra_components, teacher_sources
 from spcoae_torch.monitor import COLUMNS, TensorBoardMonitor, learned_figure, measure
 from spcoae_torch.observation import Observation
 from spcoae_torch.run_store import RunFolder
@@ -40,6 +42,7 @@ DEFAULTS: dict[str, Any] = {
     "mode": "grid",
     "planner": "ig-cost",
     "ig_form": "paper",
+    "ig_sampler": "auto",
     "steps": None,  # None: every candidate once (no revisits) or 100 (revisits)
     "particles": 1000,
     "pseudo": 10,
@@ -54,6 +57,7 @@ DEFAULTS: dict[str, Any] = {
     "image_every": 5,
     "pseudo_length": 1,
     "resampling": "multinomial",
+    "modalities": [],  # optional modalities beside position + words (spcoae_torch.modalities)
 }
 
 
@@ -72,6 +76,9 @@ def configure(**overrides: Any) -> dict[str, Any]:
         raise UserError(f"--steps must be a positive integer, got {config['steps']!r}")
     if config["eta"] < 0:
         raise UserError(f"--eta must be >= 0, got {config['eta']}")
+    config["modalities"] = check_modalities(config["modalities"])
+    if config["ig_sampler"] not in SAMPLERS:
+        raise UserError(f"--ig-sampler must be one of {', '.join(SAMPLERS)}")
     if config["hyper"] not in HYPERPARAMETERS:
         raise UserError(f"--hyper must be one of {sorted(HYPERPARAMETERS)}")
     if config["device"].startswith("cuda") and not torch.cuda.is_available():
@@ -84,7 +91,11 @@ def build_explorer(config: Mapping[str, Any], env: Environment | None = None) ->
     if env is None:
         env = load_environment(config["env"], mode=config["mode"])
     hyper = dataclasses.replace(HYPERPARAMETERS[config["hyper"]](), R=config["particles"])
-    model = paper_model(hyper, pseudo_length=config["pseudo_length"])
+    model = paper_model(
+        hyper,
+        pseudo_length=config["pseudo_length"],
+        extra=extra_components(config.get("modalities", [])),
+    )
     pf = ParticleFilter(
         model,
         hyper.R,
@@ -93,7 +104,12 @@ def build_explorer(config: Mapping[str, Any], env: Environment | None = None) ->
         resampling=config["resampling"],
         dtype=torch.float64 if config["device"] == "cpu" else torch.float32,
     )
-    options = {"num_pseudo": config["pseudo"], "form": config["ig_form"], "eta": config["eta"]}
+    options = {
+        "num_pseudo": config["pseudo"],
+        "form": config["ig_form"],
+        "sampler": config.get("ig_sampler", "auto"),
+        "eta": config["eta"],
+    }
     try:
         accepted = planner_options(config["planner"])
         planner = make_planner(
@@ -140,6 +156,8 @@ def summarise(
         "seconds_per_step": float(np.mean(seconds)) if seconds else 0.0,
         "planner": config["planner"],
         "ig_form": config["ig_form"],
+        "ig_sampler": config.get("ig_sampler", "auto"),
+        "modalities": list(config.get("modalities", [])),
         "seed": config["seed"],
         "env": explorer.env.name,
         "candidates": explorer.env.n_candidates,
@@ -163,11 +181,12 @@ def explore(
     """Run (or resume) an exploration into the folder ``out``; returns the summary.
 
     ``teacher`` makes the teacher from the environment (default: ``env.teacher()``, the
-    ground-truth words); ``on_step(explorer, step, row)`` is called after every step (replayed
-    ones too) with its row of metrics. Every observation is logged before it is learned and a
-    checkpoint is written every ``checkpoint_every`` steps. On resume, the checkpoint is loaded
-    and the logged observations after it are replayed (the decisions are recomputed and
-    checked against the log, so the teacher is never asked twice), which gives exactly the
+    ground-truth words, with the values of the configuration's ``modalities``);
+    ``on_step(explorer, step, row)`` is called after every step (replayed ones too) with its
+    row of metrics. Every observation is logged before it is learned and a checkpoint is
+    written every ``checkpoint_every`` steps. On resume, the checkpoint is loaded and the
+    logged observations after it are replayed (the decisions are recomputed and checked
+    against the log, so the teacher is never asked twice), which gives exactly the
     uninterrupted run.
     """
     folder = RunFolder(out)
@@ -181,7 +200,13 @@ def explore(
         config = configure(**(config or {}))
         folder.create(config, overwrite=overwrite)
     explorer = build_explorer(config, env)
-    teacher = teacher(explorer.env) if teacher is not None else explorer.env.teacher()
+    if teacher is not None:
+        teacher = teacher(explorer.env)
+    else:
+        try:
+            teacher = explorer.env.teacher(include=teacher_sources(config.get("modalities", [])))
+        except EnvError as error:
+            raise UserError(f"--modality: {error}") from None
     rows: list[dict[str, float]] = []
     checkpoint = folder.load_checkpoint() if resume else None
     if checkpoint is not None:

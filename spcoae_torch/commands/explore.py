@@ -41,6 +41,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="which IG estimator (default: paper)",
     )
     p.add_argument(
+        "--ig-sampler",
+        dest="ig_sampler",
+        choices=["auto", "component", "support", "pooled"],
+        default=None,
+        help="how the IG draws pseudo-observations (default auto; pooled: J per distinct slot, "
+        "shared by the candidates, for modalities without a finite support such as vision)",
+    )
+    p.add_argument(
         "--steps",
         type=int,
         default=None,
@@ -73,6 +81,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="stop once the largest IG stays below this for --patience steps",
     )
     p.add_argument("--patience", type=int, default=None)
+    p.add_argument(
+        "--modality",
+        dest="modalities",
+        action="append",
+        default=None,
+        metavar="NAME",
+        help="add an optional modality to position + words, e.g. vision (SIGVerse teaching "
+        "mode's image features); repeatable",
+    )
     p.add_argument("--checkpoint-every", dest="checkpoint_every", type=int, default=None)
     p.add_argument(
         "--out",
@@ -100,6 +117,7 @@ OPTION_KEYS = (
     "mode",
     "planner",
     "ig_form",
+    "ig_sampler",
     "steps",
     "particles",
     "pseudo",
@@ -111,6 +129,7 @@ OPTION_KEYS = (
     "stop_below",
     "patience",
     "checkpoint_every",
+    "modalities",
 )
 
 
@@ -135,6 +154,11 @@ def run(args: argparse.Namespace) -> int:
         out = args.out or Path("runs") / f"{name}-{config['planner']}-seed{config['seed']}"
         resume = False
     teacher = None
+    if args.interactive and options.get("modalities"):
+        raise UserError(
+            "--interactive asks a person for words only; drop --modality "
+            f"{' '.join(options['modalities'])}"
+        )
     if args.interactive:
         from spcoae_torch.interactive import PromptTeacher as teacher
     try:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import string
 import warnings
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -183,7 +183,7 @@ class Environment:
             self.map, np.asarray(from_xy, dtype=np.float64), self.candidates[self._index(a)]
         )
 
-    def teacher(self, include: Sequence[str] = ()) -> Teacher:
+    def teacher(self, include: Sequence[str] | Mapping[str, str] = ()) -> Teacher:
         """The default teacher: it says the ground-truth words of a candidate's place (see
         :class:`~spcoae_torch.envs.teacher.Teacher`)."""
         from spcoae_torch.envs.teacher import Teacher

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -19,20 +19,26 @@ class Teacher:
 
     Args:
         env: the environment.
-        include: names of :attr:`Environment.extras` to add to each answer as further
-            modalities (e.g. ``("features_path",)``); a candidate whose value is None gives
-            no such modality.
+        include: entries of :attr:`Environment.extras` to add to each answer as further
+            modalities: names (the observation key is the entry's name, e.g.
+            ``("features_path",)``) or ``{observation key: entry}`` (e.g.
+            ``{"vision": "features_path"}``); a candidate whose value is None gives no such
+            modality.
     """
 
-    def __init__(self, env: Environment, include: Sequence[str] = ()) -> None:
-        missing = [name for name in include if name not in env.extras]
+    def __init__(self, env: Environment, include: Sequence[str] | Mapping[str, str] = ()) -> None:
+        sources = dict(include) if isinstance(include, Mapping) else {n: n for n in include}
+        missing = [name for name in sources.values() if name not in env.extras]
         if missing:
             raise EnvError(
                 f"environment {env.name!r} has no per-candidate {', '.join(missing)} "
                 f"(it has: {', '.join(env.extras) or 'none'})"
             )
+        taken = sorted(set(sources) & {"position", "words"})
+        if taken:
+            raise EnvError(f"a teacher's extra modality cannot be named {', '.join(taken)}")
         self.env = env
-        self.include = tuple(include)
+        self.include = sources
 
     def words(self, a: int) -> list[str]:
         """The words said at candidate ``a``."""
@@ -46,8 +52,8 @@ class Teacher:
             "position": np.array(self.env.candidates[a], dtype=np.float64),
             "words": self.words(a),
         }
-        for name in self.include:
-            value = self.env.extras[name][a]
+        for key, entry in self.include.items():
+            value = self.env.extras[entry][a]
             if value is not None:
-                values[name] = value
+                values[key] = value
         return Observation(values)
