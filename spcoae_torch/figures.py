@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+import unicodedata
 from collections.abc import Mapping, Sequence
 
 import matplotlib
@@ -10,10 +12,52 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib import font_manager  # noqa: E402
 from matplotlib.patches import Ellipse  # noqa: E402
 
 from spcoae_torch.envs import Environment  # noqa: E402
 from spcoae_torch.envs.render import draw_map, known_bounds, place_colours  # noqa: E402
+from spcoae_torch.envs.sigverse import ENGLISH  # noqa: E402
+
+#: Fonts with Japanese glyphs, the first installed one is added to matplotlib's fallbacks.
+CJK_FONTS = (
+    "Noto Sans CJK JP",
+    "Noto Sans JP",
+    "Source Han Sans JP",
+    "IPAexGothic",
+    "IPAGothic",
+    "TakaoGothic",
+    "Hiragino Sans",
+    "Yu Gothic",
+    "MS Gothic",
+)
+
+
+@functools.cache
+def cjk_font() -> str | None:
+    """The first installed font of :data:`CJK_FONTS` (then used as a fallback font), or None."""
+    installed = {f.name for f in font_manager.fontManager.ttflist}
+    found = next((name for name in CJK_FONTS if name in installed), None)
+    if found is not None:
+        family = matplotlib.rcParams["font.family"]
+        matplotlib.rcParams["font.family"] = [*family, found]
+    return found
+
+
+def printable(text: str) -> str:
+    """``text`` as the installed fonts draw it: without a Japanese font (:func:`cjk_font`),
+    each Japanese word of the SIGVerse data is drawn as its English name (``寝室`` ->
+    ``bedroom``) instead of empty boxes; other text is unchanged."""
+    if cjk_font() is not None or text.isascii():
+        return text
+    return " ".join(
+        ENGLISH.get(word, word) if any(_is_cjk(ch) for ch in word) else word
+        for word in text.split(" ")
+    )
+
+
+def _is_cjk(char: str) -> bool:
+    return unicodedata.east_asian_width(char) in ("W", "F")
 
 
 def covariance_ellipse(mean: np.ndarray, cov: np.ndarray, scale: float = 2.0, **kw) -> Ellipse:
@@ -66,7 +110,7 @@ def draw_learned(
         ax.add_patch(covariance_ellipse(mean, cov, fill=False, lw=2, ec=colour, zorder=4))
         if labels and row in labels:
             ax.annotate(
-                labels[row],
+                "\n".join(printable(line) for line in labels[row].split("\n")),
                 mean,
                 fontsize=7,
                 ha="center",
