@@ -31,8 +31,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--methods",
         default="ig,ig-cost,random,nearest,ig-min",
-        help="comma-separated PLANNER[:FORM][@R=N][@J=N][@eta=X], e.g. ig:bayes, "
-        "entropy@R=100 (default: the paper's five, ig,ig-cost,random,nearest,ig-min)",
+        help="comma-separated PLANNER[:FORM][+MODALITY][@R=N][@J=N][@eta=X][@sampler=S], e.g. "
+        "ig:bayes, entropy@R=100, random+vision (default: the paper's five, "
+        "ig,ig-cost,random,nearest,ig-min)",
     )
     p.add_argument("--particles", type=int, default=1000, help="particles R (default 1000)")
     p.add_argument("--pseudo", type=int, default=10, help="pseudo-observations J (default 10)")
