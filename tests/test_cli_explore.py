@@ -43,6 +43,10 @@ def test_explore_runs_and_summarises(tmp_path):
         (["--steps", "-2"], "steps"),
         (["--env", "missing.yaml"], "missing.yaml"),
         (["--threads", "0"], "threads"),
+        (["--modality", "sound"], "unknown modality 'sound'"),
+        (["--modality", "vision"], "no per-candidate features_path"),
+        (["--modality", "vision", "--interactive"], "asks a person for words only"),
+        (["--ig-sampler", "fast"], "fast"),
     ],
 )
 def test_bad_options_exit_2_without_traceback(tmp_path, args, message):

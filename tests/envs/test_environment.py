@@ -52,6 +52,12 @@ def test_teacher_answers_with_position_and_words():
         teacher.answer(3)
     with pytest.raises(EnvError, match="no per-candidate images"):
         env.teacher(include=["images"])
+    renamed = env.teacher(include={"vision": "features_path"})  # observation key: entry
+    assert renamed.answer(2)["vision"] == "c" and "features_path" not in renamed.answer(2)
+    with pytest.raises(EnvError, match="no per-candidate images"):
+        env.teacher(include={"vision": "images"})
+    with pytest.raises(EnvError, match="cannot be named words"):
+        env.teacher(include={"words": "features_path"})
 
 
 def test_many_words_per_candidate_are_kept():
