@@ -8,6 +8,9 @@ Rows (``--json`` prints them as a JSON list; each row has its parameters and ``m
 - Experiment II scale: A = 53, R = 1000, J = 10, a vocabulary of 200, 8 words per
   pseudo-utterance (the generic path: a bag of words has no small support);
 - Algorithm 3 (``entropy``) at R = 100 beside Algorithm 2 at the same settings;
+- with vision (``VisionFeatures``, 1000 classes, sparse GoogLeNet-like images), the SIGVerse
+  teaching mode's scale, A = 160: the IG drawing pseudo-images per particle
+  (``sampler="component"``) against the pooled sampler, at R = 100, 300, 1000;
 - with ``--sweep``, Experiment II's decision with A, R, J and the vocabulary varied one at a
   time (how the cost grows).
 
@@ -32,6 +35,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from common import devices, emit, median_seconds, parser  # noqa: E402
 
+from models import VisionFeatures  # noqa: E402
 from planners import EntropyPlanner, InformationGain, Planner  # noqa: E402
 from planners.tables import PseudoObservationTables  # noqa: E402
 from spcoae_torch.factory import paper_model  # noqa: E402
@@ -46,6 +50,7 @@ COLUMNS = [
     "J",
     "vocabulary",
     "words",
+    "vision",
     "device",
     "U",
     "median_s",
@@ -60,6 +65,7 @@ def experiment_state(
     G: int,
     words: int,
     device: torch.device,
+    vision: bool = False,
     observations: int = 30,
     seed: int = 0,
 ):
@@ -67,13 +73,17 @@ def experiment_state(
 
     Experiment I: 10 places with one word each on a 10 m x 10 m floor. Experiment II: 6 areas
     whose sentences are ``words`` content words drawn from area-specific distributions over a
-    vocabulary of ``G`` (Dirichlet(0.5) over the vocabulary), overlapping positions.
+    vocabulary of ``G`` (Dirichlet(0.5) over the vocabulary), overlapping positions. ``vision``
+    (Experiment I only) adds an image per observation: 27 of 1000 classes, drawn from a
+    place-specific profile of 60 classes (as sparse as the SIGVerse GoogLeNet files).
     """
     rng = np.random.default_rng(seed)
     vocabulary = [f"w{g}" for g in range(G)]
+    profiles = [rng.choice(1000, size=60, replace=False) for _ in range(10)]
     if experiment == 1:
         hyper = Hyperparameters.experiment1()
-        model = paper_model(hyper, vocabulary=vocabulary, pseudo_length=1)
+        extra = [VisionFeatures()] if vision else []
+        model = paper_model(hyper, vocabulary=vocabulary, pseudo_length=1, extra=extra)
         places, spread = rng.uniform(-4, 4, size=(10, 2)), 0.5
         word_dists = np.eye(10, G) if G >= 10 else rng.dirichlet(np.full(G, 0.5), size=10)
     else:
@@ -87,7 +97,14 @@ def experiment_state(
         position = places[place] + rng.normal(0, spread, 2)
         count = 1 if experiment == 1 else words
         said = list(rng.choice(vocabulary, size=count, p=word_dists[place]))
-        pf.update({"position": position.tolist(), "words": said})
+        observation = {"position": position.tolist(), "words": said}
+        if vision:
+            image = np.zeros(1000)
+            image[rng.choice(profiles[place], size=27, replace=False)] = rng.dirichlet(
+                np.full(27, 0.3)
+            )
+            observation["vision"] = image
+        pf.update(observation)
     bound = 5.0 if experiment == 1 else 4.0
     xy = torch.tensor(rng.uniform(-bound, bound, size=(A, 2)), device=device)
     candidates = {"position": xy.to(pf.dtype)}
@@ -108,10 +125,13 @@ def time_row(
     device: torch.device,
     repeats: int,
     cache: dict,
+    vision: bool = False,
 ) -> dict[str, Any]:
-    key = (experiment, A, R, G, words, device.type)
+    key = (experiment, A, R, G, words, vision, device.type)
     if key not in cache:
-        cache[key] = experiment_state(experiment, R=R, A=A, G=G, words=words, device=device)
+        cache[key] = experiment_state(
+            experiment, R=R, A=A, G=G, words=words, device=device, vision=vision
+        )
     model, state, candidates = cache[key]
     generator = torch.Generator(device=device).manual_seed(0)
     tables = PseudoObservationTables(model, state, list(candidates))
@@ -128,6 +148,7 @@ def time_row(
         "J": J,
         "vocabulary": G,
         "words": words,
+        "vision": vision,
         "device": device.type,
         "U": tables.U,
         "median_s": seconds,
@@ -182,6 +203,18 @@ def rows_for(device: torch.device, repeats: int, sweep: bool) -> list[dict[str, 
             device=device, repeats=few, cache=cache,
         )
     )  # fmt: skip
+    for R, planner, mode in [
+        (100, InformationGain(sampler="component"), "sample (Component.sample)"),
+        (100, InformationGain(sampler="pooled"), "sample (pooled)"),
+        (300, InformationGain(sampler="pooled"), "sample (pooled)"),
+        (1000, InformationGain(sampler="pooled"), "sample (pooled)"),
+    ]:
+        rows.append(
+            time_row(
+                planner, "ig:paper", mode, 1, A=160, R=R, J=10, G=11, words=1,
+                device=device, repeats=few, cache=cache, vision=True,
+            )
+        )  # fmt: skip
     if sweep:
         base = dict(A=53, R=1000, J=10, G=200, words=8)
         variations = [

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The full runs behind the results docs (see docs/experiments.md for times and outputs).
 # Run from the repository root on a quiet machine: bash experiments/full_runs.sh [which...]
-# which: exp1 prelim forms algorithms (default: all four, in that order). Each is resumable:
+# which: exp1 prelim forms algorithms vision (default: all five, in that order). Each is resumable:
 # rerun the same line after an interruption and finished runs are not run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -10,7 +10,7 @@ HOMES=${HOMES:-../shared/datasets/sigverse_3ldk}
 WORKERS=${WORKERS:-2}
 OUT=${OUT:-runs}
 
-for which in "${@:-exp1 prelim forms algorithms}"; do
+for which in "${@:-exp1 prelim forms algorithms vision}"; do
   for job in $which; do
     case "$job" in
       exp1)  # the paper's Experiment I: five methods, five homes, ten trials
@@ -23,7 +23,11 @@ for which in "${@:-exp1 prelim forms algorithms}"; do
       algorithms)  # Algorithm 2 (IG) against Algorithm 3 (entropy), both at R = 100
         "$SPCOAE" exp1 --homes "$HOMES" --out "$OUT/algorithms" --workers "$WORKERS" \
           --methods ig@R=100,ig-cost@R=100,entropy@R=100,entropy-cost@R=100 ;;
-      *) echo "unknown run '$job' (exp1, prelim, forms, algorithms)" >&2; exit 2 ;;
+      vision)  # position + words against + image features, SIGVerse teaching points, R = 300
+        "$SPCOAE" exp1 --homes "$HOMES" --out "$OUT/vision" --workers "$WORKERS" \
+          --mode teaching --particles 300 \
+          --methods ig-cost@sampler=pooled,ig-cost+vision@sampler=pooled,random,random+vision ;;
+      *) echo "unknown run '$job' (exp1, prelim, forms, algorithms, vision)" >&2; exit 2 ;;
     esac
   done
 done
