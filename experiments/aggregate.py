@@ -11,6 +11,9 @@
 - ``efficiency.png`` and ``stats.csv``: box plots of NMS and LSR of C and i over all runs,
   Welch's t-test with Bonferroni's correction between every pair of methods
   (:mod:`experiments.stats`); ``stats.csv`` also tests the final ARI and travel.
+- ``place_pairs.csv``: per home, method and pair of places, how often the final particles put
+  two of their observations in the same concept and position distribution
+  (:mod:`experiments.place_pairs`: which places are merged, which are split).
 - ``pictures/<home>.png``: per home the ideal concepts and, per method, the best particle at
   the final step of its representative trial (final ARI of C closest to the median).
 """
@@ -32,6 +35,7 @@ from experiments.curves import METRICS, curve_columns, curve_rows, curves_figure
 from experiments.homes import Home  # noqa: E402
 from experiments.methods import Method  # noqa: E402
 from experiments.pictures import comparison_figure, representative  # noqa: E402
+from experiments.place_pairs import PAIR_COLUMNS, place_pair_rows  # noqa: E402
 from experiments.results import RunResult, mean_std, select, write_csv  # noqa: E402
 from experiments.stats import BOXES, STATS_COLUMNS, efficiency_figure, pairwise  # noqa: E402
 
@@ -182,6 +186,7 @@ def aggregate(
     rows = write_tables(results, methods, homes, out)
     write_curves(results, methods, homes, out)
     write_efficiency(results, methods, out)
+    write_csv(out / "place_pairs.csv", place_pair_rows(results, methods, homes, mode), PAIR_COLUMNS)
     if pictures:
         write_pictures(results, methods, homes, mode, out)
     return rows

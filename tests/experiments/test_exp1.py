@@ -52,6 +52,7 @@ def test_every_output_is_written(mini):
         "curves/default-11.png",
         "efficiency.png",
         "stats.csv",
+        "place_pairs.csv",
         "pictures/default-11.png",
     ):
         assert (out / name).is_file(), name
@@ -61,6 +62,23 @@ def test_every_output_is_written(mini):
             for name in ("config.json", "observations.jsonl", "checkpoint.pt", "steps.csv"):
                 assert (run / name).is_file(), (run, name)
             assert json.loads((run / "summary.json").read_text())["steps"] == 6
+
+
+def test_place_pairs_cover_every_pair_of_places(mini):
+    from experiments.place_pairs import PAIR_COLUMNS
+    from spcoae_torch.envs import load_environment
+
+    out, _ = mini
+    rows = rows_of(out / "place_pairs.csv")
+    assert list(rows[0]) == PAIR_COLUMNS
+    places = load_environment("default:11").n_places
+    for method in ("ig-cost", "random"):
+        mine = [r for r in rows if r["method"] == method]
+        assert len(mine) == places * (places + 1) // 2
+        assert all(r["runs"] == "2" for r in mine)
+        assert all(r["shared_word"] == "True" for r in mine if r["place_a"] == r["place_b"])
+        values = [float(r["same_C_mean"]) for r in mine if r["same_C_mean"]]
+        assert values and all(0 <= v <= 1 for v in values)
 
 
 def test_table_has_the_papers_columns(mini):
