@@ -7,8 +7,8 @@ A method is written ``PLANNER[:FORM][+MODALITY]...[@KEY=VALUE]...``:
 - ``FORM``: the IG estimator, ``paper`` (the default, left out of the canonical name),
   ``conditional`` or ``bayes``; only for planners that take one (``ig``, ``ig-cost``,
   ``ig-min``);
-- ``+MODALITY``: an optional modality added to position + words
-  (:data:`spcoae_torch.modalities.MODALITIES`, e.g. ``+vision``);
+- ``+MODALITY``: an optional modality added to position + words, with its options
+  (:func:`spcoae_torch.modalities.parse_modality`, e.g. ``+vision``, ``+vision:total=0.25``);
 - ``@R=N``: particles R of this method's runs (e.g. ``entropy@R=100`` for Algorithm 3, whose
   cost grows with R²), ``@J=N``: pseudo-observations J, ``@eta=X``: the travel-cost weight
   (``-cost`` planners only), ``@sampler=NAME``: how the IG draws its pseudo-observations

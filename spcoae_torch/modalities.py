@@ -3,15 +3,16 @@
 A run's configuration lists them (``"modalities": ["vision"]``, ``spcoae explore --modality
 vision``, a method ``ig-cost+vision``); each name gives the component added to the model
 (:func:`spcoae_torch.factory.paper_model`'s ``extra``) and the per-candidate entry of the
-environment (:attr:`Environment.extras`) that the teacher reads for it. Adding a modality to the
-commands is one entry of :data:`MODALITIES`; the engine, the planners and the experiments take
-the component as they take any other.
+environment (:attr:`Environment.extras`) that the teacher reads for it. A name may carry the
+component's numeric options, ``NAME[:KEY=VALUE]...`` (``vision:total=0.25:alpha=1``). Adding
+a modality to the commands is one entry of :data:`MODALITIES`; the engine, the planners and the
+experiments take the component as they take any other.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from models.base import Component
 from models.vision_features import VisionFeatures
@@ -21,12 +22,13 @@ from spcoae_torch.errors import UserError
 @dataclass(frozen=True)
 class OptionalModality:
     """One optional modality: its observation key, the environment entry that holds each
-    candidate's value, and how to make its component."""
+    candidate's value, how to make its component and the numeric options ``make`` takes."""
 
     name: str
     source: str
-    make: Callable[[], Component]
+    make: Callable[..., Component]
     description: str
+    options: dict[str, type] = field(default_factory=dict)
 
 
 #: The optional modalities, by the name a configuration gives.
@@ -34,30 +36,66 @@ MODALITIES: dict[str, OptionalModality] = {
     "vision": OptionalModality(
         name="vision",
         source="features_path",
-        make=lambda: VisionFeatures(name="vision"),
+        make=lambda **options: VisionFeatures(name="vision", **options),
         description="GoogLeNet class probabilities of the camera image (SIGVerse teaching mode), "
         "Dirichlet-multinomial on C, one image weighing as one draw",
+        options={"total": float, "alpha": float, "pseudo_draws": int},
     ),
 }
 
 
+def parse_modality(text: str) -> tuple[OptionalModality, dict[str, float | int]]:
+    """``NAME[:KEY=VALUE]...`` -> the modality and its options; :class:`UserError` naming what
+    is wrong."""
+    name, _, rest = text.partition(":")
+    if name not in MODALITIES:
+        raise UserError(f"unknown modality {name!r}; known: {', '.join(MODALITIES)}")
+    modality = MODALITIES[name]
+    options: dict[str, float | int] = {}
+    for item in filter(None, rest.split(":")):
+        key, _, value = item.partition("=")
+        kind = modality.options.get(key)
+        if kind is None:
+            known = ", ".join(modality.options) or "none"
+            raise UserError(f"modality {text!r}: unknown option {key!r} (known: {known})")
+        try:
+            number = kind(value)
+        except ValueError:
+            what = "an integer" if kind is int else "a number"
+            raise UserError(f"modality {text!r}: {key}={value!r} is not {what}") from None
+        if not number > 0:
+            raise UserError(f"modality {text!r}: {key} must be > 0")
+        options[key] = number
+    return modality, options
+
+
 def check_modalities(names: Iterable[str]) -> list[str]:
-    """``names`` as a list, each known and given once; :class:`UserError` otherwise."""
+    """``names`` as a list, each valid (:func:`parse_modality`) and given once;
+    :class:`UserError` otherwise."""
     names = list(names)
-    unknown = [n for n in names if n not in MODALITIES]
-    if unknown:
-        raise UserError(f"unknown modality {unknown[0]!r}; known: {', '.join(MODALITIES)}")
-    repeated = sorted({n for n in names if names.count(n) > 1})
+    keys = [parse_modality(n)[0].name for n in names]
+    repeated = sorted({k for k in keys if keys.count(k) > 1})
     if repeated:
         raise UserError(f"modality given twice: {', '.join(repeated)}")
     return names
 
 
 def extra_components(names: Iterable[str]) -> list[Component]:
-    """A fresh component for each named modality, in order."""
-    return [MODALITIES[n].make() for n in check_modalities(names)]
+    """A fresh component for each named modality, with its options, in order."""
+    made = []
+    for text in check_modalities(names):
+        modality, options = parse_modality(text)
+        try:
+            made.append(modality.make(**options))
+        except ValueError as error:  # the component's own check of a value
+            raise UserError(f"modality {text!r}: {error}") from None
+    return made
 
 
 def teacher_sources(names: Iterable[str]) -> dict[str, str]:
     """``{observation key: environment entry}`` for the teacher's ``include``."""
-    return {n: MODALITIES[n].source for n in check_modalities(names)}
+    sources = {}
+    for text in check_modalities(names):
+        modality = parse_modality(text)[0]
+        sources[modality.name] = modality.source
+    return sources

@@ -31,12 +31,27 @@ def test_names_give_a_component_and_a_teacher_entry():
     [
         ({"modalities": ["sound"]}, "unknown modality 'sound'; known: vision"),
         ({"modalities": ["vision", "vision"]}, "modality given twice: vision"),
+        ({"modalities": ["vision", "vision:total=2"]}, "modality given twice: vision"),
+        ({"modalities": ["vision:tot=1"]}, "unknown option 'tot' \\(known: total, alpha"),
+        ({"modalities": ["vision:total=x"]}, "total='x' is not a number"),
+        ({"modalities": ["vision:pseudo_draws=2.5"]}, "is not an integer"),
+        ({"modalities": ["vision:alpha=0"]}, "alpha must be > 0"),
         ({"ig_sampler": "fast"}, "--ig-sampler must be one of"),
     ],
 )
 def test_bad_options_are_refused(options, message):
     with pytest.raises(UserError, match=message):
         configure(**options)
+
+
+def test_a_modality_takes_its_components_options():
+    (component,) = extra_components(["vision:total=0.25:alpha=1:pseudo_draws=20"])
+    assert component.total == 0.25 and component.pseudo_draws == 20
+    assert float(component.alpha[0]) == 1.0 and component.name == "vision"
+    assert teacher_sources(["vision:total=0.25"]) == {"vision": "features_path"}
+    method = parse_method("random+vision:total=0.5")
+    assert method.folder == "random+vision_total0.5"
+    assert method.overrides()["modalities"] == ["vision:total=0.5"]
 
 
 def test_the_configuration_builds_the_model_and_the_planner():

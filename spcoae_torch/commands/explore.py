@@ -87,8 +87,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         action="append",
         default=None,
         metavar="NAME",
-        help="add an optional modality to position + words, e.g. vision (SIGVerse teaching "
-        "mode's image features); repeatable",
+        help="add an optional modality to position + words: NAME[:KEY=VALUE]..., e.g. vision "
+        "(SIGVerse teaching mode's image features) or vision:total=0.25 (lighter images); "
+        "repeatable",
     )
     p.add_argument("--checkpoint-every", dest="checkpoint_every", type=int, default=None)
     p.add_argument(
