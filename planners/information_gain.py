@@ -56,7 +56,7 @@ against the ``U`` distinct slot tables of the sampled modalities (``U <= R M``, 
 words, see :mod:`planners.tables`): ``O(A R J (U + M + E))`` with ``E`` the elements of one
 pseudo-observation (``G`` for a bag of words) plus ``O(A R L K)`` for the mixture weights. Exact
 or support-drawn: ``O(A R V M)`` with ``V`` the support size. Pooled: ``U J`` pseudo-observations
-against ``U`` units once, then ``O(A (R M J M + U J U))``. Memory: chunks over candidates and
+against ``U`` units once (a ``[J, U, U]`` table, not chunked), then ``O(A (R M J M + U J U))``. Memory: chunks over candidates and
 particles keep every intermediate under ``max_elements`` elements (or one candidate's
 ``[R, L, K]`` if larger); a component's ``log_predictive`` may allocate more internally (the
 Pólya word predictive allocates ``[N, U, G]``).
@@ -70,7 +70,13 @@ import torch
 from torch import Tensor
 
 from planners.base import MAX_ELEMENTS, Decision, Planner
-from planners.tables import PseudoObservationTables, draw_categorical, log_matvec, softmax
+from planners.tables import (
+    PseudoObservationTables,
+    draw_categorical,
+    log_matmat,
+    log_matvec,
+    softmax,
+)
 
 Form = Literal["paper", "conditional", "bayes"]
 Mode = Literal["sample", "exact"]
@@ -211,7 +217,7 @@ class InformationGain(Planner):
         """Per-observation IG of a chunk of candidates by summing over (or drawing from) the
         support: ``log_lik [V, U]``, ``coef [A_c, R, M]`` -> ``[A_c]``."""
         A_c, R, _ = coef.shape
-        den = log_matvec(log_lik.expand(A_c, -1, -1), log_c)  # log Σ_r' u_r' f_r'(v): [A_c, V]
+        den = log_matmat(log_lik, log_c)  # log Σ_r' u_r' f_r'(v): [A_c, V]
         total = torch.zeros(A_c, device=coef.device, dtype=coef.dtype)
         for r0 in range(0, R, r_block):
             r1 = min(R, r0 + r_block)
@@ -304,8 +310,7 @@ class InformationGain(Planner):
         ``coef [A_c, R, M]`` -> ``[A_c]``."""
         A_c, R, M = coef.shape
         J, U = pool.shape[0], pool.shape[1]
-        den = log_matvec(pool.reshape(1, J * U, U).expand(A_c, -1, -1), log_c)  # [A_c, J U]
-        den = den.reshape(A_c, J, U)
+        den = log_matmat(pool.reshape(J * U, U), log_c).reshape(A_c, J, U)
         draw = softmax(logits)  # p(m | x_a, Z^r): [A_c, R, M]
         total = torch.zeros(A_c, device=coef.device, dtype=coef.dtype)
         for r0 in range(0, R, r_block):

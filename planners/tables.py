@@ -381,3 +381,22 @@ def log_matvec(log_a: Tensor, log_c: Tensor) -> Tensor:
         exact = torch.logsumexp(log_a + log_c.unsqueeze(1), -1)
         out = torch.where(bad, exact, out)
     return out
+
+
+def log_matmat(log_a: Tensor, log_c: Tensor) -> Tensor:
+    """``log Σ_u exp(log_a[n, u] + log_c[b, u])``: ``[N, U]``, ``[B, U]`` -> ``[B, N]``.
+
+    :func:`log_matvec` for one ``log_a`` shared by every row of ``log_c``: one shifted matrix
+    product, without a ``[B, N, U]`` copy; entries that underflow are redone with
+    ``logsumexp``.
+    """
+    a_max = log_a.amax(-1, keepdim=True)
+    a_max = torch.where(torch.isfinite(a_max), a_max, torch.zeros_like(a_max))
+    c_max = log_c.amax(-1, keepdim=True)
+    c_max = torch.where(torch.isfinite(c_max), c_max, torch.zeros_like(c_max))
+    product = (log_c - c_max).exp() @ (log_a - a_max).exp().T  # [B, N]
+    out = product.log_() + a_max.squeeze(-1) + c_max
+    bad = (~torch.isfinite(out)).nonzero(as_tuple=True)
+    if bad[0].numel():
+        out[bad] = torch.logsumexp(log_a[bad[1]] + log_c[bad[0]], -1)
+    return out
