@@ -55,9 +55,10 @@ Cost (sample mode, through ``Component.sample``): ``A R J`` pseudo-observations,
 against the ``U`` distinct slot tables of the sampled modalities (``U <= R M``, ``M = L`` for
 words, see :mod:`planners.tables`): ``O(A R J (U + M + E))`` with ``E`` the elements of one
 pseudo-observation (``G`` for a bag of words) plus ``O(A R L K)`` for the mixture weights. Exact
-or support-drawn: ``O(A R V M)`` with ``V`` the support size. Pooled: ``U J`` pseudo-observations
-against ``U`` units once (a ``[J, U, U]`` table, not chunked), then ``O(A (R M J M + U J U))``. Memory: chunks over candidates and
-particles keep every intermediate under ``max_elements`` elements (or one candidate's
+or support-drawn: ``O(A R V M)`` with ``V`` the support size. Pooled: ``U J``
+pseudo-observations against ``U`` units once (a ``[J, U, U]`` table, not chunked), then
+``O(A (R M J M + U J U))``. Memory: chunks over candidates and particles keep every
+intermediate under ``max_elements`` elements (or one candidate's
 ``[R, L, K]`` if larger); a component's ``log_predictive`` may allocate more internally (the
 Pólya word predictive allocates ``[N, U, G]``).
 """
