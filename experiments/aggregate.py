@@ -13,7 +13,8 @@
   (:mod:`experiments.stats`); ``stats.csv`` also tests the final ARI and travel.
 - ``place_pairs.csv``: per home, method and pair of places, how often the final particles put
   two of their observations in the same concept and position distribution
-  (:mod:`experiments.place_pairs`: which places are merged, which are split).
+  (:mod:`experiments.place_pairs`: which places are merged, which are split);
+  ``place_pairs_summary.csv`` its means per method by kind of pair.
 - ``pictures/<home>.png``: per home the ideal concepts and, per method, the best particle at
   the final step of its representative trial (final ARI of C closest to the median).
 """
@@ -35,7 +36,12 @@ from experiments.curves import METRICS, curve_columns, curve_rows, curves_figure
 from experiments.homes import Home  # noqa: E402
 from experiments.methods import Method  # noqa: E402
 from experiments.pictures import comparison_figure, representative  # noqa: E402
-from experiments.place_pairs import PAIR_COLUMNS, place_pair_rows  # noqa: E402
+from experiments.place_pairs import (  # noqa: E402
+    PAIR_COLUMNS,
+    SUMMARY_COLUMNS,
+    place_pair_rows,
+    summary_rows,
+)
 from experiments.results import RunResult, mean_std, select, write_csv  # noqa: E402
 from experiments.stats import BOXES, STATS_COLUMNS, efficiency_figure, pairwise  # noqa: E402
 
@@ -186,7 +192,9 @@ def aggregate(
     rows = write_tables(results, methods, homes, out)
     write_curves(results, methods, homes, out)
     write_efficiency(results, methods, out)
-    write_csv(out / "place_pairs.csv", place_pair_rows(results, methods, homes, mode), PAIR_COLUMNS)
+    pairs = place_pair_rows(results, methods, homes, mode)
+    write_csv(out / "place_pairs.csv", pairs, PAIR_COLUMNS)
+    write_csv(out / "place_pairs_summary.csv", summary_rows(pairs, methods), SUMMARY_COLUMNS)
     if pictures:
         write_pictures(results, methods, homes, mode, out)
     return rows

@@ -12,7 +12,9 @@ with ``n^r_pl`` the observations of place ``p`` that particle ``r`` assigns to `
 contingency table of the places against the labels). Off the diagonal it is how often two
 places are *merged* (0 is ideal); on it, how often a place is kept *together* (1 is ideal).
 Pairs of places that share a word (the three bedrooms' 寝室 in the SIGVerse spoken words) are
-marked, since the words alone cannot tell them apart.
+marked, since the words alone cannot tell them apart. ``place_pairs_summary.csv`` averages per
+method over homes and pairs: how often two places that share a word are merged, how often two
+with different words are, and how often a place is kept together.
 """
 
 from __future__ import annotations
@@ -27,6 +29,11 @@ from experiments.homes import Home
 from experiments.methods import Method
 from experiments.results import RunResult, mean_std, select
 
+#: Columns of ``place_pairs_summary.csv``: (kind of pair, which pairs).
+SUMMARY_KINDS = ("merged_shared_word", "merged_other_words", "kept_together")
+SUMMARY_COLUMNS = ["method", "label", "pairs_shared_word", "pairs_other_words"] + [
+    f"{kind}_{key}" for kind in SUMMARY_KINDS for key in ("C", "i")
+]
 #: Columns of ``place_pairs.csv``.
 PAIR_COLUMNS = [
     "home",
@@ -131,3 +138,30 @@ def place_pair_rows(
                         )
                     rows.append(row)
     return rows
+
+
+def summary_rows(rows: Sequence[dict], methods: Sequence[Method]) -> list[dict]:
+    """Per method, the mean of :func:`place_pair_rows`' rates over homes and pairs of each kind
+    (:data:`SUMMARY_KINDS`; NaN where a kind has no pair with observations)."""
+    out = []
+    for method in methods:
+        mine = [r for r in rows if r["method"] == method.name]
+        kinds = {
+            "merged_shared_word": [
+                r for r in mine if r["shared_word"] and r["place_a"] != r["place_b"]
+            ],
+            "merged_other_words": [r for r in mine if not r["shared_word"]],
+            "kept_together": [r for r in mine if r["place_a"] == r["place_b"]],
+        }
+        row = {
+            "method": method.name,
+            "label": method.label,
+            "pairs_shared_word": len(kinds["merged_shared_word"]),
+            "pairs_other_words": len(kinds["merged_other_words"]),
+        }
+        for kind, chosen in kinds.items():
+            for key in ("C", "i"):
+                values = [r[f"same_{key}_mean"] for r in chosen]
+                row[f"{kind}_{key}"] = mean_std(values)[0]
+        out.append(row)
+    return out

@@ -53,6 +53,7 @@ def test_every_output_is_written(mini):
         "efficiency.png",
         "stats.csv",
         "place_pairs.csv",
+        "place_pairs_summary.csv",
         "pictures/default-11.png",
     ):
         assert (out / name).is_file(), name

@@ -7,7 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from experiments.place_pairs import same_label_rates
+from experiments.methods import Method
+from experiments.place_pairs import same_label_rates, summary_rows
 
 
 def brute_force(truth, labels, weights, P):
@@ -48,3 +49,31 @@ def test_ideal_and_merged_partitions():
     assert merged[0, 1] == 1 and merged[0, 2] == 0 and merged[2, 2] == 1
     single = same_label_rates(np.array([0, 1, 1]), np.array([[0, 0, 1]]), [1.0], 2)
     assert np.isnan(single[0, 0]) and single[1, 1] == 0 and single[0, 1] == 0.5
+
+
+def test_the_summary_averages_each_kind_of_pair():
+    def row(a, b, shared, c, i=0.5):
+        return {
+            "method": "ig",
+            "place_a": a,
+            "place_b": b,
+            "shared_word": shared,
+            "same_C_mean": c,
+            "same_i_mean": i,
+        }
+
+    rows = [
+        row("bed_A", "bed_A", True, 0.9),
+        row("bed_B", "bed_B", True, 0.7),
+        row("bed_A", "bed_B", True, 0.6),
+        row("bed_A", "bath", False, 0.1),
+        row("bed_B", "bath", False, 0.3),
+        row("bath", "bath", True, float("nan")),  # one observation only
+        {**row("x", "y", False, 1.0), "method": "random"},
+    ]
+    (summary,) = summary_rows(rows, [Method("ig")])
+    assert summary["pairs_shared_word"] == 1 and summary["pairs_other_words"] == 2
+    assert summary["merged_shared_word_C"] == 0.6
+    assert summary["merged_other_words_C"] == pytest.approx(0.2)
+    assert summary["kept_together_C"] == pytest.approx(0.8)  # the NaN left out
+    assert summary["kept_together_i"] == 0.5
