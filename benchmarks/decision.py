@@ -79,7 +79,8 @@ def experiment_state(
     """
     rng = np.random.default_rng(seed)
     vocabulary = [f"w{g}" for g in range(G)]
-    profiles = [rng.choice(1000, size=60, replace=False) for _ in range(10)]
+    images = np.random.default_rng(seed + 1)  # its own stream: the other states stay as they were
+    profiles = [images.choice(1000, size=60, replace=False) for _ in range(10)]
     if experiment == 1:
         hyper = Hyperparameters.experiment1()
         extra = [VisionFeatures()] if vision else []
@@ -100,7 +101,7 @@ def experiment_state(
         observation = {"position": position.tolist(), "words": said}
         if vision:
             image = np.zeros(1000)
-            image[rng.choice(profiles[place], size=27, replace=False)] = rng.dirichlet(
+            image[images.choice(profiles[place], size=27, replace=False)] = images.dirichlet(
                 np.full(27, 0.3)
             )
             observation["vision"] = image
