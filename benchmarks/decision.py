@@ -213,7 +213,7 @@ def rows_for(device: torch.device, repeats: int, sweep: bool) -> list[dict[str, 
         rows.append(
             time_row(
                 planner, "ig:paper", mode, 1, A=160, R=R, J=10, G=11, words=1,
-                device=device, repeats=few, cache=cache, vision=True,
+                device=device, repeats=max(3, repeats // 4), cache=cache, vision=True,
             )
         )  # fmt: skip
     if sweep:
