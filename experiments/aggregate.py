@@ -21,7 +21,6 @@
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -33,7 +32,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from experiments.curves import METRICS, curve_columns, curve_rows, curves_figure  # noqa: E402
-from experiments.homes import Home  # noqa: E402
+from experiments.homes import Home, quiet_environment  # noqa: E402
 from experiments.methods import Method  # noqa: E402
 from experiments.pictures import comparison_figure, representative  # noqa: E402
 from experiments.place_pairs import (  # noqa: E402
@@ -154,13 +153,9 @@ def write_efficiency(results, methods, out: Path) -> list[dict]:
 
 def write_pictures(results, methods, homes, mode: str, out: Path) -> None:
     """``pictures/<home>.png``: the ideal concepts and a representative run per method."""
-    from spcoae_torch.envs import EnvironmentWarning, load_environment
-
     (out / "pictures").mkdir(parents=True, exist_ok=True)
     for home in homes:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", EnvironmentWarning)
-            env = load_environment(home.spec, mode=mode)
+        env = quiet_environment(home.spec, mode)
         panels = []
         for method in methods:
             runs = select(results, home=home.name, group=method.folder)

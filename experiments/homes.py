@@ -12,10 +12,11 @@
 from __future__ import annotations
 
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from spcoae_torch.envs import home_folders
+from spcoae_torch.envs import Environment, EnvironmentWarning, home_folders, load_environment
 from spcoae_torch.envs.sigverse import is_home_folder
 from spcoae_torch.errors import UserError
 from spcoae_torch.paths import sigverse_root
@@ -72,3 +73,11 @@ def _resolve_item(item: str) -> list[Home]:
             raise UserError(f"--homes {item}: the folder holds no SIGVerse home")
         return [Home(p.name, str(p)) for p in found]
     return [Home(safe_name(item), item)]  # another spec (flat6:2, a map YAML): load decides
+
+
+def quiet_environment(spec: str, mode: str = "grid") -> Environment:
+    """``load_environment(spec, mode=mode)`` without its warnings (candidates or places left
+    out): the experiment runners show them once, when the plan is checked."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", EnvironmentWarning)
+        return load_environment(spec, mode=mode)

@@ -23,13 +23,13 @@ the mean margins (``--places``: the mean of each column per place).
 from __future__ import annotations
 
 import argparse
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from experiments.homes import quiet_environment
 from models.vision_features import VisionFeatures
 
 COLUMNS = ("new", "own", "best_other", "pooled")
@@ -40,33 +40,34 @@ def image_margins(
 ) -> dict[str, np.ndarray]:
     """``{column: [N]}`` log predictives of each of the ``N`` encoded ``images [N, E]`` (module
     docstring), with ``place_of [N]`` their places."""
-    place_of = np.asarray(place_of)
-    places = sorted(set(place_of.tolist()))
-    totals = {p: images[torch.as_tensor(place_of == p)].sum(0) for p in places}
-    everything = images.sum(0)
-
-    def score(counts: torch.Tensor, image: torch.Tensor) -> float:
-        stats = {"counts": counts.view(1, 1, -1)}
-        return float(component.log_predictive(stats, image.view(1, -1))[0, 0])
-
-    out = {name: np.empty(len(images)) for name in COLUMNS}
-    empty = torch.zeros_like(everything)
-    for n, (image, p) in enumerate(zip(images, place_of, strict=True)):
-        out["new"][n] = score(empty, image)
-        out["own"][n] = score(totals[p] - image, image)
-        out["best_other"][n] = max(score(totals[q], image) for q in places if q != p)
-        out["pooled"][n] = score(everything - image, image)
-    return out
+    place = torch.as_tensor(np.unique(np.asarray(place_of), return_inverse=True)[1])
+    P = int(place.max()) + 1
+    totals = torch.zeros(P, images.shape[1], dtype=images.dtype).index_add_(0, place, images)
+    own = totals[place] - images  # [N, E]: the other images of its place
+    pooled = images.sum(0) - images  # every other image of the home
+    slots = torch.cat(
+        [
+            torch.zeros_like(own)[:, None],
+            own[:, None],
+            pooled[:, None],
+            totals.expand(len(images), -1, -1),
+        ],
+        dim=1,
+    )  # [N, 3 + P, E]: each image is a "particle" with its own slots
+    scores = component.log_predictive({"counts": slots}, images)  # [N, 3 + P]
+    others = scores[:, 3:].masked_fill(torch.nn.functional.one_hot(place, P).bool(), -torch.inf)
+    return {
+        "new": scores[:, 0].numpy(),
+        "own": scores[:, 1].numpy(),
+        "best_other": others.amax(-1).numpy(),
+        "pooled": scores[:, 2].numpy(),
+    }
 
 
 def home_margins(home: str, total: float | None, alpha: float) -> tuple[str, list[str], dict]:
     """A SIGVerse home's (teaching mode) name, the place name of each image, and
     :func:`image_margins` of its images."""
-    from spcoae_torch.envs import EnvironmentWarning, load_environment
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", EnvironmentWarning)
-        env = load_environment(home, mode="teaching")
+    env = quiet_environment(home, "teaching")
     component = VisionFeatures(alpha=alpha, total=total)
     paths = env.extras["features_path"]
     points = [a for a, path in enumerate(paths) if path is not None]

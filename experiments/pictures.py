@@ -58,16 +58,10 @@ def draw_run(ax: plt.Axes, env: Environment, folder: Path, title: str) -> None:
     here), its own ``final.png`` is shown instead.
     """
     from spcoae_torch.monitor import learned_view
-    from spcoae_torch.run_store import RunFolder
-    from spcoae_torch.session import build_explorer
+    from spcoae_torch.session import restore_explorer
 
-    store = RunFolder(folder)
     try:
-        explorer = build_explorer(store.config(), env)
-        checkpoint = store.load_checkpoint()
-        if checkpoint is None:
-            raise FileNotFoundError(folder / "checkpoint.pt")
-        explorer.load_state_dict(checkpoint["explorer"])
+        explorer = restore_explorer(folder, env)
         view = learned_view(explorer)
     except Exception:  # noqa: BLE001 - fall back to the picture the run drew itself
         image = folder / "final.png"

@@ -19,13 +19,12 @@ with different words are, and how often a place is kept together.
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 
 import numpy as np
 import torch
 
-from experiments.homes import Home
+from experiments.homes import Home, quiet_environment
 from experiments.methods import Method
 from experiments.results import RunResult, mean_std, select
 
@@ -79,15 +78,9 @@ def same_label_rates(
 def final_rates(result: RunResult, env) -> dict[str, np.ndarray]:
     """``{"C": [P, P], "i": [P, P]}`` of the final particles of one run (rebuilt from its
     ``config.json`` and ``checkpoint.pt``)."""
-    from spcoae_torch.run_store import RunFolder
-    from spcoae_torch.session import build_explorer
+    from spcoae_torch.session import restore_explorer
 
-    store = RunFolder(result.folder)
-    explorer = build_explorer(store.config(), env)
-    checkpoint = store.load_checkpoint()
-    if checkpoint is None:
-        raise FileNotFoundError(result.folder / "checkpoint.pt")
-    explorer.load_state_dict(checkpoint["explorer"])
+    explorer = restore_explorer(result.folder, env)
     state = explorer.filter.state
     truth = env.place_of[np.asarray(explorer.state.history, dtype=np.int64)]
     weights = state.normalized_weights().cpu().numpy()
@@ -107,13 +100,9 @@ def place_pair_rows(
     results: Sequence[RunResult], methods: Sequence[Method], homes: Sequence[Home], mode: str
 ) -> list[dict]:
     """One row per home, method and pair of places ``p <= q``: mean and std over the runs."""
-    from spcoae_torch.envs import EnvironmentWarning, load_environment
-
     rows = []
     for home in homes:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", EnvironmentWarning)
-            env = load_environment(home.spec, mode=mode)
+        env = quiet_environment(home.spec, mode)
         shared = shared_words(env)
         for method in methods:
             runs = select(results, home=home.name, group=method.folder)

@@ -26,7 +26,6 @@ measure it with one worker on a quiet machine (the paper used one CPU core).
 from __future__ import annotations
 
 import json
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -39,7 +38,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from experiments.curves import band, by_step, colours, curve_columns, curve_rows  # noqa: E402
-from experiments.homes import Home, safe_name  # noqa: E402
+from experiments.homes import Home, quiet_environment, safe_name  # noqa: E402
 from experiments.methods import parse_method  # noqa: E402
 from experiments.pictures import comparison_figure, representative  # noqa: E402
 from experiments.results import RunResult, load_results, mean_std, select, write_csv  # noqa: E402
@@ -230,11 +229,7 @@ def aggregate_prelim(
             fig.savefig(out / "figures" / f"{name}.png", dpi=100)
             plt.close(fig)
     if pictures and present:
-        from spcoae_torch.envs import EnvironmentWarning, load_environment
-
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", EnvironmentWarning)
-            env = load_environment(home.spec, mode=mode)
+        env = quiet_environment(home.spec, mode)
         panels = []
         for p in present:
             run = representative(select(results, group=p))

@@ -25,7 +25,7 @@ from typing import Any
 
 from tqdm import tqdm
 
-from experiments.homes import Home
+from experiments.homes import Home, quiet_environment
 from spcoae_torch.errors import UserError
 from spcoae_torch.run_store import CONFIG, LOG, RunFolder
 
@@ -144,16 +144,12 @@ def set_threads(threads: int) -> None:
 
 def expected_steps(runs: Sequence[Run]) -> int:
     """The steps of all ``runs`` (each candidate once, or the ``steps`` cap)."""
-    from spcoae_torch.envs import EnvironmentWarning, load_environment
-
     sizes: dict[tuple[str, str], int] = {}
     total = 0
     for run in runs:
         key = (run.home.spec, run.config["mode"])
         if key not in sizes:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", EnvironmentWarning)
-                sizes[key] = load_environment(key[0], mode=key[1]).n_candidates
+            sizes[key] = quiet_environment(key[0], key[1]).n_candidates
         cap = run.config.get("steps")
         total += sizes[key] if cap is None else min(cap, sizes[key])
     return total

@@ -128,6 +128,22 @@ def build_explorer(config: Mapping[str, Any], env: Environment | None = None) ->
     )
 
 
+def restore_explorer(out: str | Path, env: Environment | None = None) -> Explorer:
+    """The explorer of the run stored in ``out`` as of its last checkpoint (its
+    ``config.json`` rebuilt, ``checkpoint.pt`` loaded), e.g. to look at a finished run.
+
+    Raises:
+        FileNotFoundError: the folder has no checkpoint.
+    """
+    folder = RunFolder(out)
+    explorer = build_explorer(folder.config(), env)
+    checkpoint = folder.load_checkpoint()
+    if checkpoint is None:
+        raise FileNotFoundError(folder.path / "checkpoint.pt")
+    explorer.load_state_dict(checkpoint["explorer"])
+    return explorer
+
+
 def total_steps(config: Mapping[str, Any], explorer: Explorer) -> int:
     if config["steps"] is not None:
         return int(config["steps"])
