@@ -35,12 +35,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from common import devices, emit, median_seconds, parser  # noqa: E402
 
-from models import VisionFeatures  # noqa: E402
-from planners import EntropyPlanner, InformationGain, Planner  # noqa: E402
-from planners.tables import PseudoObservationTables  # noqa: E402
-from spcoae_torch.factory import paper_model  # noqa: E402
-from spcoae_torch.hyperparams import Hyperparameters  # noqa: E402
-from spcoae_torch.smc import ParticleFilter  # noqa: E402
+from spcoae_torch.engine import ParticleFilter  # noqa: E402
+from spcoae_torch.engine.factory import paper_model  # noqa: E402
+from spcoae_torch.engine.hyperparams import Hyperparameters  # noqa: E402
+from spcoae_torch.models import VisionFeatures  # noqa: E402
+from spcoae_torch.planners import EntropyPlanner, InformationGain, Planner  # noqa: E402
+from spcoae_torch.planners.tables import PseudoObservationTables  # noqa: E402
 
 COLUMNS = [
     "planner",

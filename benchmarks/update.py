@@ -11,9 +11,9 @@ from __future__ import annotations
 import torch
 from common import devices, emit, median_seconds, parser
 
-from spcoae_torch.factory import paper_model
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.factory import paper_model
 from spcoae_torch.observation import Observation
-from spcoae_torch.smc import ParticleFilter
 
 WORDS = [f"place{g}" for g in range(10)]
 

@@ -10,10 +10,10 @@
   homes (by percent of the final step): the paper's figure "Evaluation values for each step".
 - ``efficiency.png`` and ``stats.csv``: box plots of NMS and LSR of C and i over all runs,
   Welch's t-test with Bonferroni's correction between every pair of methods
-  (:mod:`experiments.stats`); ``stats.csv`` also tests the final ARI and travel.
+  (:mod:`spcoae_torch.experiments.stats`); ``stats.csv`` also tests the final ARI and travel.
 - ``place_pairs.csv``: per home, method and pair of places, how often the final particles put
   two of their observations in the same concept and position distribution
-  (:mod:`experiments.place_pairs`: which places are merged, which are split);
+  (:mod:`spcoae_torch.experiments.place_pairs`: which places are merged, which are split);
   ``place_pairs_summary.csv`` its means per method by kind of pair.
 - ``pictures/<home>.png``: per home the ideal concepts and, per method, the best particle at
   the final step of its representative trial (final ARI of C closest to the median).
@@ -31,18 +31,18 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments.curves import METRICS, curve_columns, curve_rows, curves_figure  # noqa: E402
-from experiments.homes import Home, quiet_environment  # noqa: E402
-from experiments.methods import Method  # noqa: E402
-from experiments.pictures import comparison_figure, representative  # noqa: E402
-from experiments.place_pairs import (  # noqa: E402
+from spcoae_torch.experiments.curves import METRICS, curve_columns, curve_rows, curves_figure  # noqa: E402
+from spcoae_torch.experiments.homes import Home, quiet_environment  # noqa: E402
+from spcoae_torch.experiments.methods import Method  # noqa: E402
+from spcoae_torch.experiments.pictures import comparison_figure, representative  # noqa: E402
+from spcoae_torch.experiments.place_pairs import (  # noqa: E402
     PAIR_COLUMNS,
     SUMMARY_COLUMNS,
     place_pair_rows,
     summary_rows,
 )
-from experiments.results import RunResult, mean_std, select, write_csv  # noqa: E402
-from experiments.stats import BOXES, STATS_COLUMNS, efficiency_figure, pairwise  # noqa: E402
+from spcoae_torch.experiments.results import RunResult, mean_std, select, write_csv  # noqa: E402
+from spcoae_torch.experiments.stats import BOXES, STATS_COLUMNS, efficiency_figure, pairwise  # noqa: E402
 
 #: Summary keys of the table: (key, column stem).
 TABLE_KEYS = (
@@ -116,7 +116,7 @@ def write_tables(results, methods, homes, out: Path) -> list[dict]:
 
 
 def write_curves(results, methods, homes, out: Path) -> None:
-    """``curves.csv`` and the figures of :mod:`experiments.curves`."""
+    """``curves.csv`` and the figures of :mod:`spcoae_torch.experiments.curves`."""
     keys = list(METRICS)
     rows: list[dict] = []
     (out / "curves").mkdir(parents=True, exist_ok=True)

@@ -18,7 +18,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments.results import RunResult  # noqa: E402
+from spcoae_torch.experiments.results import RunResult  # noqa: E402
 
 #: The curves of the paper's figure "Evaluation values for each step", by steps.csv column.
 METRICS = {

@@ -1,9 +1,9 @@
 """Experiment I (paper, "Experiment I: Simulator environments"): methods x homes x trials.
 
-Every run is :func:`spcoae_torch.session.explore` with the paper's settings (R = 1000, J = 10,
-α = 1.0, β = 0.01, γ = 0.1, m0 = 0, κ0 = 0.001, V0 = diag(1.5, 1.5), ν0 = 4.0, K = L = 10,
-η = 0.005, every candidate visited once), changed only where a method says so
-(:mod:`experiments.methods`) or where asked (``particles``, ``pseudo``, ``steps``).
+Every run is :func:`spcoae_torch.exploration.session.explore` with the paper's settings
+(R = 1000, J = 10, α = 1.0, β = 0.01, γ = 0.1, m0 = 0, κ0 = 0.001, V0 = diag(1.5, 1.5),
+ν0 = 4.0, K = L = 10, η = 0.005, every candidate visited once), changed only where a method says so
+(:mod:`spcoae_torch.experiments.methods`) or where asked (``particles``, ``pseudo``, ``steps``).
 
 Seeds: trial k of every method on every home has seed k (k = 0 .. trials - 1), the seed of
 the particle filter (the explorer's own generator, used by Random, gets k + 1). The methods
@@ -11,7 +11,7 @@ thus share their seeds trial by trial, as comparisons paired by trial need; home
 their maps, not their seeds.
 
 Outputs in ``out``: ``plan.json``, ``runs/<home>/<method>/trial<k>/`` (one explore folder
-each) and everything :func:`experiments.aggregate.aggregate` writes.
+each) and everything :func:`spcoae_torch.experiments.aggregate.aggregate` writes.
 """
 
 from __future__ import annotations
@@ -22,13 +22,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from experiments.aggregate import aggregate
-from experiments.homes import Home, resolve_homes
-from experiments.methods import PAPER_METHODS, Method, parse_methods
-from experiments.results import load_results
-from experiments.runner import Run, run_all, run_folder, status
 from spcoae_torch.errors import UserError
-from spcoae_torch.session import configure
+from spcoae_torch.experiments.aggregate import aggregate
+from spcoae_torch.experiments.homes import Home, resolve_homes
+from spcoae_torch.experiments.methods import PAPER_METHODS, Method, parse_methods
+from spcoae_torch.experiments.results import load_results
+from spcoae_torch.experiments.runner import Run, run_all, run_folder, status
+from spcoae_torch.exploration.session import configure
 
 #: The paper's trials per home.
 TRIALS = 10
@@ -86,7 +86,8 @@ def run_exp1(
 ) -> list[dict[str, Any]]:
     """Run (or resume) Experiment I into ``out`` and write its outputs; returns the table rows.
 
-    ``homes`` is an ``--homes`` value (:func:`experiments.homes.resolve_homes`) or homes;
+    ``homes`` is an ``--homes`` value (:func:`~spcoae_torch.experiments.homes.resolve_homes`)
+    or homes;
     ``methods`` method specs or :class:`Method` s. ``aggregate_only`` writes the outputs from
     the runs already finished without running anything.
     """

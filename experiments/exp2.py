@@ -1,10 +1,10 @@
 """Experiment II (paper, "Experiment II: Real environment"): sentences, revisits, 100 steps.
 
 The person answers every visit with a different real sentence about the room type of the place
-(:class:`~spcoae_torch.sentences.SentenceTeacher`, through the paper's five preprocessing
+(:class:`~spcoae_torch.language.sentences.SentenceTeacher`, through the paper's five preprocessing
 steps); the robot may come back to a candidate; Experiment II's hyperparameters; the IG
 planner with pseudo-utterances as long as utterances seen so far. Composes
-:func:`spcoae_torch.session.explore` and adds:
+:func:`spcoae_torch.exploration.session.explore` and adds:
 
 - ``learning.png``: the learned model at steps 5, 20, 25 and 80 (position distributions as
   ellipses, each labelled with its top-5 words by PMI), like the paper's figure;
@@ -30,12 +30,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from spcoae_torch.explorer import Explorer, Step  # noqa: E402
-from spcoae_torch.figures import figure_grid  # noqa: E402
-from spcoae_torch.monitor import LearnedView, learned_view  # noqa: E402
-from spcoae_torch.run_store import RunFolder  # noqa: E402
-from spcoae_torch.sentences import SentenceTeacher, load_sentences  # noqa: E402
-from spcoae_torch.session import explore  # noqa: E402
+from spcoae_torch.exploration.explorer import Explorer, Step  # noqa: E402
+from spcoae_torch.exploration.monitor import LearnedView, learned_view  # noqa: E402
+from spcoae_torch.exploration.run_store import RunFolder  # noqa: E402
+from spcoae_torch.exploration.session import explore  # noqa: E402
+from spcoae_torch.language.sentences import SentenceTeacher, load_sentences  # noqa: E402
+from spcoae_torch.records.figures import figure_grid  # noqa: E402
 
 SNAPSHOTS = (5, 20, 25, 80)
 

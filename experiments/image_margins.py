@@ -1,8 +1,8 @@
 """Do the images tell the places apart? Leave-one-out predictives of each image.
 
 For every image of a home (the SIGVerse teaching points with a GoogLeNet file), the log
-predictive of :class:`~models.vision_features.VisionFeatures` (``p(f | slot)``, Eq. of its
-module docstring) under four slots:
+predictive of :class:`~spcoae_torch.models.vision_features.VisionFeatures` (``p(f | slot)``,
+Eq. of its module docstring) under four slots:
 
 - ``new``: an empty slot (the prior);
 - ``own``: the other images of its place (14 of them);
@@ -14,7 +14,8 @@ image is better explained by one slot for the whole home than by its own place, 
 the filter towards merging concepts whenever the words let it (a word shared by two places
 costs nothing to merge; two different words cost about ``log 2`` nats per observation).
 
-    python -m experiments.image_margins [--homes FOLDER] [--total 1] [--alpha 0.1] [--places]
+    python -m spcoae_torch.experiments.image_margins [--homes FOLDER] [--total 1] \
+        [--alpha 0.1] [--places]
 
 prints, per home, the share of images with ``own > best_other`` and with ``pooled > own`` and
 the mean margins (``--places``: the mean of each column per place).
@@ -29,8 +30,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from experiments.homes import quiet_environment
-from models.vision_features import VisionFeatures
+from spcoae_torch.experiments.homes import quiet_environment
+from spcoae_torch.models.vision_features import VisionFeatures
 
 COLUMNS = ("new", "own", "best_other", "pooled")
 

@@ -2,13 +2,14 @@
 
 A method is written ``PLANNER[:FORM][+MODALITY]...[@KEY=VALUE]...``:
 
-- ``PLANNER``: any name of :data:`planners.registry.PLANNERS` (``ig``, ``ig-cost``, ``entropy``
-  (Algorithm 3), ``entropy-cost``, ``random``, ``nearest``, ``ig-min``);
+- ``PLANNER``: any name of :data:`spcoae_torch.planners.registry.PLANNERS` (``ig``,
+  ``ig-cost``, ``entropy`` (Algorithm 3), ``entropy-cost``, ``random``, ``nearest``, ``ig-min``);
 - ``FORM``: the IG estimator, ``paper`` (the default, left out of the canonical name),
   ``conditional`` or ``bayes``; only for planners that take one (``ig``, ``ig-cost``,
   ``ig-min``);
 - ``+MODALITY``: an optional modality added to position + words, with its options
-  (:func:`spcoae_torch.modalities.parse_modality`, e.g. ``+vision``, ``+vision:total=0.25``);
+  (:func:`spcoae_torch.exploration.modalities.parse_modality`, e.g. ``+vision``,
+  ``+vision:total=0.25``);
 - ``@R=N``: particles R of this method's runs (e.g. ``entropy@R=100`` for Algorithm 3, whose
   cost grows with R²), ``@J=N``: pseudo-observations J, ``@eta=X``: the travel-cost weight
   (``-cost`` planners only), ``@sampler=NAME``: how the IG draws its pseudo-observations
@@ -24,12 +25,12 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
-from planners.information_gain import SAMPLERS
-from planners.registry import PLANNERS, planner_options
 from spcoae_torch.errors import UserError
-from spcoae_torch.modalities import check_modalities
+from spcoae_torch.exploration.modalities import check_modalities
+from spcoae_torch.planners.information_gain import SAMPLERS
+from spcoae_torch.planners.registry import PLANNERS, planner_options
 
-#: The IG estimators of :class:`planners.information_gain.InformationGain`.
+#: The IG estimators of :class:`spcoae_torch.planners.information_gain.InformationGain`.
 FORMS = ("paper", "conditional", "bayes")
 #: The paper's comparison methods (A)-(E), in the paper's order.
 PAPER_METHODS = ("ig", "ig-cost", "random", "nearest", "ig-min")
@@ -89,7 +90,7 @@ class Method:
         return f"{text} ({', '.join(extras)})" if extras else text
 
     def overrides(self) -> dict[str, Any]:
-        """The :func:`spcoae_torch.session.configure` options this method sets."""
+        """The :func:`spcoae_torch.exploration.session.configure` options this method sets."""
         options: dict[str, Any] = {"planner": self.planner, "ig_form": self.form or "paper"}
         if self.modalities:
             options["modalities"] = list(self.modalities)

@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from spcoae_torch.envs import DEFAULT_SPACING, Environment  # noqa: E402
-from spcoae_torch.figures import draw_learned  # noqa: E402
+from spcoae_torch.records.figures import draw_learned  # noqa: E402
 
 
 def ideal_model(env: Environment) -> tuple[np.ndarray, np.ndarray]:
@@ -57,8 +57,8 @@ def draw_run(ax: plt.Axes, env: Environment, folder: Path, title: str) -> None:
     When the run cannot be rebuilt (e.g. its checkpoint was written on a GPU not present
     here), its own ``final.png`` is shown instead.
     """
-    from spcoae_torch.monitor import learned_view
-    from spcoae_torch.session import restore_explorer
+    from spcoae_torch.exploration.monitor import learned_view
+    from spcoae_torch.exploration.session import restore_explorer
 
     try:
         explorer = restore_explorer(folder, env)

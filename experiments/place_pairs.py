@@ -24,9 +24,9 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from experiments.homes import Home, quiet_environment
-from experiments.methods import Method
-from experiments.results import RunResult, mean_std, select
+from spcoae_torch.experiments.homes import Home, quiet_environment
+from spcoae_torch.experiments.methods import Method
+from spcoae_torch.experiments.results import RunResult, mean_std, select
 
 #: Columns of ``place_pairs_summary.csv``: (kind of pair, which pairs).
 SUMMARY_KINDS = ("merged_shared_word", "merged_other_words", "kept_together")
@@ -78,7 +78,7 @@ def same_label_rates(
 def final_rates(result: RunResult, env) -> dict[str, np.ndarray]:
     """``{"C": [P, P], "i": [P, P]}`` of the final particles of one run (rebuilt from its
     ``config.json`` and ``checkpoint.pt``)."""
-    from spcoae_torch.session import restore_explorer
+    from spcoae_torch.exploration.session import restore_explorer
 
     explorer = restore_explorer(result.folder, env)
     state = explorer.filter.state

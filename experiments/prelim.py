@@ -37,14 +37,14 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from experiments.curves import band, by_step, colours, curve_columns, curve_rows  # noqa: E402
-from experiments.homes import Home, quiet_environment, safe_name  # noqa: E402
-from experiments.methods import parse_method  # noqa: E402
-from experiments.pictures import comparison_figure, representative  # noqa: E402
-from experiments.results import RunResult, load_results, mean_std, select, write_csv  # noqa: E402
-from experiments.runner import Run, run_all, run_folder, status  # noqa: E402
 from spcoae_torch.errors import UserError  # noqa: E402
-from spcoae_torch.session import configure  # noqa: E402
+from spcoae_torch.experiments.curves import band, by_step, colours, curve_columns, curve_rows  # noqa: E402
+from spcoae_torch.experiments.homes import Home, quiet_environment, safe_name  # noqa: E402
+from spcoae_torch.experiments.methods import parse_method  # noqa: E402
+from spcoae_torch.experiments.pictures import comparison_figure, representative  # noqa: E402
+from spcoae_torch.experiments.results import RunResult, load_results, mean_std, select, write_csv  # noqa: E402
+from spcoae_torch.experiments.runner import Run, run_all, run_folder, status  # noqa: E402
+from spcoae_torch.exploration.session import configure  # noqa: E402
 
 #: The paper's patterns: letter -> (R, J).
 PATTERNS: dict[str, tuple[int, int]] = {
@@ -260,7 +260,8 @@ def run_prelim(
     """Run (or resume) the preliminary experiment into ``out``; returns the table's rows.
 
     ``home`` is one environment spec (``3LDK_05``, a SIGVerse home folder, ``default:11``);
-    ``method`` a method spec (:mod:`experiments.methods`) whose R and J the patterns set.
+    ``method`` a method spec (:mod:`spcoae_torch.experiments.methods`) whose R and J the
+    patterns set.
     """
     homes = [Home(safe_name(str(home)), str(home))]  # one environment spec, as --env takes
     letters = parse_patterns(patterns)

@@ -11,7 +11,7 @@ from typing import Any
 
 import numpy as np
 
-from experiments.runner import Run
+from spcoae_torch.experiments.runner import Run
 
 
 @dataclass

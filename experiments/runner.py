@@ -1,4 +1,4 @@
-"""Many runs of :func:`spcoae_torch.session.explore`, in parallel processes, resumable.
+"""Many runs of :func:`spcoae_torch.exploration.session.explore`, in parallel processes, resumable.
 
 A :class:`Run` is one exploration (a home, a group -- a method or a pattern --, a trial) with
 its full configuration and its folder ``<out>/runs/<home>/<group>/trial<k>/`` (``config.json``,
@@ -25,9 +25,9 @@ from typing import Any
 
 from tqdm import tqdm
 
-from experiments.homes import Home, quiet_environment
 from spcoae_torch.errors import UserError
-from spcoae_torch.run_store import CONFIG, LOG, RunFolder
+from spcoae_torch.experiments.homes import Home, quiet_environment
+from spcoae_torch.exploration.run_store import CONFIG, LOG, RunFolder
 
 #: Settings that may differ between a stored run and the plan without making it another run.
 _FREE_KEYS = {"env", "device", "steps", "checkpoint_every", "image_every"}
@@ -90,7 +90,7 @@ def execute(folder: str, config: dict[str, Any], state: str) -> dict[str, Any]:
     This is what a worker process runs; per-step progress goes to the worker's queue.
     """
     from spcoae_torch.envs import EnvironmentWarning, load_environment
-    from spcoae_torch.session import explore
+    from spcoae_torch.exploration.session import explore
 
     def on_step(*_: Any) -> None:
         if _TICK is not None:

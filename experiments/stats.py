@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import stats as scipy_stats  # noqa: E402
 
-from experiments.curves import colours  # noqa: E402
+from spcoae_torch.experiments.curves import colours  # noqa: E402
 
 #: The significance level of the corrected p-values.
 ALPHA = 0.01

@@ -23,7 +23,7 @@ from typing import Any, Literal
 import torch
 from torch import Tensor
 
-from models.base import Attachment, Component, Stats, one_hot_slots
+from spcoae_torch.models.base import Attachment, Component, Stats, one_hot_slots
 
 Predictive = Literal["paper", "polya"]
 

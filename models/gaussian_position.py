@@ -24,7 +24,7 @@ import pyro.distributions as dist
 import torch
 from torch import Tensor
 
-from models.base import Attachment, Component, Stats, one_hot_slots
+from spcoae_torch.models.base import Attachment, Component, Stats, one_hot_slots
 from spcoae_torch.rng import seeded_from
 
 

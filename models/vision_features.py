@@ -38,7 +38,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from models.base import Attachment, Component, Stats, one_hot_slots
+from spcoae_torch.models.base import Attachment, Component, Stats, one_hot_slots
 
 #: Elements of the largest gathered ``[*B, R, S, nnz]`` tensor before ``log_predictive`` chunks.
 CHUNK_ELEMENTS = 2**24

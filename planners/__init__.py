@@ -5,12 +5,12 @@ Every planner scores a batch of candidates against the particle state,
 allowed ones. :func:`make_planner` builds one by its command-line name (:data:`PLANNERS`).
 """
 
-from planners.base import Planner, select
-from planners.baselines import IGMin, Random
-from planners.entropy import EntropyPlanner
-from planners.information_gain import InformationGain
-from planners.registry import PLANNERS, make_planner
-from planners.travel_cost import TravelCost, WithTravelCost
+from spcoae_torch.planners.base import Planner, select
+from spcoae_torch.planners.baselines import IGMin, Random
+from spcoae_torch.planners.entropy import EntropyPlanner
+from spcoae_torch.planners.information_gain import InformationGain
+from spcoae_torch.planners.registry import PLANNERS, make_planner
+from spcoae_torch.planners.travel_cost import TravelCost, WithTravelCost
 
 __all__ = [
     "PLANNERS",

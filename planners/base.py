@@ -7,9 +7,10 @@ component name to a batch ``[A, *event]``. Every other component of the model is
 modality of the pseudo-observation (the words today; an image feature tomorrow) and is drawn
 from the model, so no planner names a modality.
 
-Planners reach the model only through :class:`~spcoae_torch.model.SpatialConceptModel` and the
-:class:`~models.base.Component` methods (``log_predictive``, ``sample``, ``update``,
-``entropy``, ``enumerate_support``, ``unique_slots``), never through a component's tensors.
+Planners reach the model only through :class:`~spcoae_torch.engine.model.SpatialConceptModel`
+and the :class:`~spcoae_torch.models.base.Component` methods (``log_predictive``, ``sample``,
+``update``, ``entropy``, ``enumerate_support``, ``unique_slots``), never through a
+component's tensors.
 
 Selection (Algorithm 2, line 11) is the argmax of the utilities over the allowed candidates:
 the unvisited ones (Experiment I) or all of them when revisits are on (Experiment II).
@@ -25,9 +26,9 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from models.base import Component
-from spcoae_torch.model import SpatialConceptModel
-from spcoae_torch.particles import ParticleState
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.models.base import Component
 
 #: Default bound on the number of elements of the planners' largest intermediate tensors.
 MAX_ELEMENTS = 2**22
@@ -76,7 +77,7 @@ class Planner(ABC):
     :meth:`select` picks the argmax over allowed candidates.
     """
 
-    #: The name of the planner on the command line (see :mod:`planners.registry`).
+    #: The name of the planner on the command line (see :mod:`spcoae_torch.planners.registry`).
     name: str = "planner"
 
     #: The information gain ``[A]`` of the last :meth:`score`, before any travel cost, for the

@@ -1,6 +1,6 @@
 """Baselines of the paper ("Comparison methods"): Random and IG min.
 
-(The travel-cost baseline, (D), is :class:`planners.travel_cost.TravelCost`.)
+(The travel-cost baseline, (D), is :class:`spcoae_torch.planners.travel_cost.TravelCost`.)
 """
 
 from __future__ import annotations
@@ -10,8 +10,8 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from planners.base import Decision, Planner
-from planners.information_gain import InformationGain
+from spcoae_torch.planners.base import Decision, Planner
+from spcoae_torch.planners.information_gain import InformationGain
 
 
 class Random(Planner):
@@ -34,7 +34,7 @@ class IGMin(Planner):
     """(E) IG min: the smallest information gain first, ``utility = −IG`` (any IG options).
 
     Args:
-        **options: passed to :class:`~planners.information_gain.InformationGain`.
+        **options: passed to :class:`~spcoae_torch.planners.information_gain.InformationGain`.
     """
 
     name = "ig-min"

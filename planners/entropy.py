@@ -3,9 +3,9 @@
 IG(Z; X_a | X_n0) = H(p(Z | X_n0)) − E_{X_a} H(p(Z | X_n0, X_a)), so the best candidate is the
 one whose expected posterior entropy is smallest. For candidate ``a`` and each pseudo-observation
 ``X_a^{rj} = (x_a, S^{rj})``, ``S^{rj} ~ p(S | x_a, Z^r)`` (drawn as in
-:class:`~planners.information_gain.InformationGain`), the online update (Algorithm 1, steps 1-2:
-sampling and importance weighting; no resampling, which would only add noise) runs on all ``R``
-particles and the posterior entropy is (Appendix B.2, last equation)
+:class:`~spcoae_torch.planners.information_gain.InformationGain`), the online update
+(Algorithm 1, steps 1-2: sampling and importance weighting; no resampling, which would only
+add noise) runs on all ``R`` particles and the posterior entropy is (Appendix B.2, last equation)
 
     H(p(Z | X_n0, X_a)) ≈ H(p(C, i | ...)) + Σ_{r'} ω'_{r'} H(p(Θ | C^{r'}, i^{r'}, ...)):
 
@@ -62,10 +62,15 @@ from typing import Any, Literal
 import torch
 from torch import Tensor
 
-from planners.base import MAX_ELEMENTS, Decision, Planner, validate
-from planners.tables import PseudoObservationTables, draw_categorical, draw_from_cdf, softmax
-from spcoae_torch.model import SpatialConceptModel
-from spcoae_torch.particles import ParticleState
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.planners.base import MAX_ELEMENTS, Decision, Planner, validate
+from spcoae_torch.planners.tables import (
+    PseudoObservationTables,
+    draw_categorical,
+    draw_from_cdf,
+    softmax,
+)
 
 Assignment = Literal["sample", "marginal", "exclude"]
 Weighting = Literal["paper", "bayes"]

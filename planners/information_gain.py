@@ -53,9 +53,9 @@ without a finite support (1000-class pseudo-images, see docs/planners.md).
 
 Cost (sample mode, through ``Component.sample``): ``A R J`` pseudo-observations, each evaluated
 against the ``U`` distinct slot tables of the sampled modalities (``U <= R M``, ``M = L`` for
-words, see :mod:`planners.tables`): ``O(A R J (U + M + E))`` with ``E`` the elements of one
-pseudo-observation (``G`` for a bag of words) plus ``O(A R L K)`` for the mixture weights. Exact
-or support-drawn: ``O(A R V M)`` with ``V`` the support size. Pooled: ``U J``
+words, see :mod:`spcoae_torch.planners.tables`): ``O(A R J (U + M + E))`` with ``E`` the
+elements of one pseudo-observation (``G`` for a bag of words) plus ``O(A R L K)`` for the
+mixture weights. Exact or support-drawn: ``O(A R V M)`` with ``V`` the support size. Pooled: ``U J``
 pseudo-observations against ``U`` units once (a ``[J, U, U]`` table, not chunked), then
 ``O(A (R M J M + U J U))``. Memory: chunks over candidates and particles keep every
 intermediate under ``max_elements`` elements (or one candidate's
@@ -70,8 +70,8 @@ from typing import Literal
 import torch
 from torch import Tensor
 
-from planners.base import MAX_ELEMENTS, Decision, Planner
-from planners.tables import (
+from spcoae_torch.planners.base import MAX_ELEMENTS, Decision, Planner
+from spcoae_torch.planners.tables import (
     PseudoObservationTables,
     draw_categorical,
     log_matmat,

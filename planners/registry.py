@@ -19,11 +19,11 @@ import inspect
 from collections.abc import Callable
 from typing import Any
 
-from planners.base import Planner
-from planners.baselines import IGMin, Random
-from planners.entropy import EntropyPlanner
-from planners.information_gain import InformationGain
-from planners.travel_cost import TravelCost, WithTravelCost
+from spcoae_torch.planners.base import Planner
+from spcoae_torch.planners.baselines import IGMin, Random
+from spcoae_torch.planners.entropy import EntropyPlanner
+from spcoae_torch.planners.information_gain import InformationGain
+from spcoae_torch.planners.travel_cost import TravelCost, WithTravelCost
 
 #: The command-line names, in the paper's order of comparison methods.
 PLANNERS: list[str] = ["ig", "ig-cost", "entropy", "entropy-cost", "random", "nearest", "ig-min"]

@@ -16,8 +16,8 @@ matrix product).
 
 Deduplication. The statistics of the sampled modalities are the same in many ``(r, m)``:
 copies after resampling, label-permuted particles, empty slots.
-:meth:`~models.base.Component.unique_slots` gives the ``U`` distinct ones, and the mixture over
-all particles, the denominator of Eq. draw_Z_X_a, becomes exactly
+:meth:`~spcoae_torch.models.base.Component.unique_slots` gives the ``U`` distinct ones, and the
+mixture over all particles, the denominator of Eq. draw_Z_X_a, becomes exactly
 
     Σ_{r'} ω_{r'} p(x_a, S | Z^{r'}) = Σ_u c[a, u] p(S | u),
     c[a, u] = Σ_{(r', m) ↦ u} ω_{r'} exp(b[a, r', m]),
@@ -37,9 +37,9 @@ from typing import Literal
 import torch
 from torch import Tensor
 
-from models.base import Component, Stats
-from spcoae_torch.model import SpatialConceptModel
-from spcoae_torch.particles import ParticleState
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.models.base import Component, Stats
 
 Units = Literal["C", "i", "Ci", "none"]
 
@@ -62,8 +62,9 @@ def _event_batch(x: Tensor, component: Component) -> Tensor:
 
 
 class PseudoObservationTables:
-    """Per-decision tables shared by :class:`~planners.information_gain.InformationGain` and
-    :class:`~planners.entropy.EntropyPlanner`.
+    """Per-decision tables shared by
+    :class:`~spcoae_torch.planners.information_gain.InformationGain` and
+    :class:`~spcoae_torch.planners.entropy.EntropyPlanner`.
 
     Args:
         model: the composed model.

@@ -11,7 +11,7 @@ import math
 
 from torch import Tensor
 
-from planners.base import Decision, Planner
+from spcoae_torch.planners.base import Decision, Planner
 
 
 class WithTravelCost(Planner):

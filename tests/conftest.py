@@ -1,12 +1,15 @@
-"""Shared fixtures: make the repository importable as in an installed checkout."""
+"""Shared fixtures; the tests' own helpers (``reference``, ``shared_data``) importable by name.
+
+The package itself is imported as installed (``pip install -e .``): ``spcoae_torch`` with
+its ``models``, ``planners`` and ``experiments`` mapped into it.
+"""
 
 import sys
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-for path in (ROOT, ROOT / "tests"):
-    if str(path) not in sys.path:
-        sys.path.insert(0, str(path))
+TESTS = Path(__file__).resolve().parent
+if str(TESTS) not in sys.path:
+    sys.path.insert(0, str(TESTS))
 
 
 import pytest  # noqa: E402 - after the path set-up above

@@ -7,9 +7,9 @@ import copy
 import pytest
 import torch
 
-from spcoae_torch.factory import paper_model
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.factory import paper_model
 from spcoae_torch.observation import Observation
-from spcoae_torch.smc import ParticleFilter
 
 
 @pytest.fixture

@@ -8,8 +8,8 @@ import pytest
 import torch
 from reference import niw_log_marginal, polya_log_evidence
 
-from models.bag_of_words import BagOfWords
-from models.gaussian_position import GaussianPosition
+from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.models.gaussian_position import GaussianPosition
 
 F64 = torch.float64
 

@@ -7,9 +7,9 @@ import pytest
 import torch
 from scipy import stats
 
-from models.bag_of_words import BagOfWords
-from models.gaussian_position import GaussianPosition
-from spcoae_torch.concept_prior import ConceptPrior
+from spcoae_torch.engine.concept_prior import ConceptPrior
+from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.models.gaussian_position import GaussianPosition
 
 F64 = torch.float64
 

@@ -5,10 +5,10 @@ import pytest
 import torch
 from sklearn.metrics import adjusted_rand_score
 
-from spcoae_torch.evaluation import learning_scores, padded_assignments
-from spcoae_torch.factory import paper_model
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.factory import paper_model
 from spcoae_torch.observation import Observation
-from spcoae_torch.smc import ParticleFilter
+from spcoae_torch.records.evaluation import learning_scores, padded_assignments
 
 CANDIDATES = torch.tensor(
     [[0.0, 0.0], [0.2, 0.1], [4.0, 4.0], [4.1, 3.8], [-3.0, 2.0]], dtype=torch.float64

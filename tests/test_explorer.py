@@ -10,15 +10,15 @@ import numpy as np
 import pytest
 import torch
 
-from planners.registry import make_planner
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.factory import paper_model
 from spcoae_torch.envs import load_environment
 from spcoae_torch.errors import UserError
-from spcoae_torch.explorer import ExplorationOver, Explorer
-from spcoae_torch.factory import paper_model
-from spcoae_torch.monitor import COLUMNS
-from spcoae_torch.run_store import LOG
-from spcoae_torch.session import explore
-from spcoae_torch.smc import ParticleFilter
+from spcoae_torch.exploration.explorer import ExplorationOver, Explorer
+from spcoae_torch.exploration.monitor import COLUMNS
+from spcoae_torch.exploration.run_store import LOG
+from spcoae_torch.exploration.session import explore
+from spcoae_torch.planners.registry import make_planner
 
 ENV = "default:11"  # 6 rooms, 44 candidates
 

@@ -10,7 +10,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from spcoae_torch.envs import load_environment
-from spcoae_torch.figures import cjk_font, draw_learned, printable
+from spcoae_torch.records.figures import cjk_font, draw_learned, printable
 
 
 def test_printable_translates_only_without_a_japanese_font():

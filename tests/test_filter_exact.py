@@ -15,12 +15,12 @@ import torch
 from reference import enumerate_posterior, log_evidence
 from scipy.special import logsumexp
 
-from models.bag_of_words import BagOfWords
-from models.gaussian_position import GaussianPosition
-from spcoae_torch.concept_prior import ConceptPrior
-from spcoae_torch.model import SpatialConceptModel
+from spcoae_torch.engine import RESAMPLERS, ParticleFilter
+from spcoae_torch.engine.concept_prior import ConceptPrior
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.models.gaussian_position import GaussianPosition
 from spcoae_torch.observation import Observation
-from spcoae_torch.smc import RESAMPLERS, ParticleFilter
 
 VOCABULARY = ["a", "b", "c"]
 XS = np.array([[0.0, 0.0], [0.3, 0.1], [3.0, 3.0], [3.2, 2.9], [0.1, -0.2]])

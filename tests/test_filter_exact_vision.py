@@ -18,11 +18,11 @@ from reference import dirichlet_multinomial_log_evidence, enumerate_posterior, n
 from scipy.special import logsumexp
 from test_filter_exact import MULTIWORD, ONE_WORD, XS, H, bags_of, build, filter_share
 
-from models.gaussian_position import GaussianPosition
-from models.vision_features import VisionFeatures
-from spcoae_torch.model import SpatialConceptModel
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.models.gaussian_position import GaussianPosition
+from spcoae_torch.models.vision_features import VisionFeatures
 from spcoae_torch.observation import Observation
-from spcoae_torch.smc import ParticleFilter
 
 #: Raw features as in the data (class probabilities x 100, rounded; 6 classes here): the first
 #: two observations look alike, the next two alike, the last like the first.

@@ -7,11 +7,11 @@ import pytest
 import torch
 from scipy import stats
 
-from spcoae_torch.factory import paper_model
-from spcoae_torch.generative import simulate
-from spcoae_torch.hyperparams import Hyperparameters
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.factory import paper_model
+from spcoae_torch.engine.generative import simulate
+from spcoae_torch.engine.hyperparams import Hyperparameters
 from spcoae_torch.observation import Observation
-from spcoae_torch.smc import ParticleFilter
 
 H = Hyperparameters(kappa0=0.5, m0=(1.0, -2.0), V0=((2.0, 0.5), (0.5, 1.0)), nu0=5.0, L=4, K=4)
 

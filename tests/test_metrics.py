@@ -5,7 +5,7 @@ import pytest
 import torch
 from sklearn.metrics import adjusted_rand_score
 
-from spcoae_torch.metrics import batched_ari, lsr, nms, weighted_ari
+from spcoae_torch.records.metrics import batched_ari, lsr, nms, weighted_ari
 
 
 @pytest.mark.parametrize("N", [1, 2, 5, 30, 100])

@@ -9,12 +9,12 @@ import warnings
 import pytest
 import torch
 
-from experiments.methods import Method, parse_method
-from models import VisionFeatures
 from spcoae_torch.envs import load_environment
 from spcoae_torch.errors import UserError
-from spcoae_torch.modalities import MODALITIES, extra_components, teacher_sources
-from spcoae_torch.session import build_explorer, configure, explore
+from spcoae_torch.experiments.methods import Method, parse_method
+from spcoae_torch.exploration.modalities import MODALITIES, extra_components, teacher_sources
+from spcoae_torch.exploration.session import build_explorer, configure, explore
+from spcoae_torch.models import VisionFeatures
 
 
 def test_names_give_a_component_and_a_teacher_entry():

@@ -7,7 +7,7 @@ import pytest
 import torch
 from scipy import stats
 
-from spcoae_torch.smc.resampling import RESAMPLERS, get_resampler
+from spcoae_torch.engine.resampling import RESAMPLERS, get_resampler
 
 WEIGHTS = torch.tensor([0.05, 0.3, 0.0, 0.15, 0.4, 0.1], dtype=torch.float64)
 R = 600

@@ -7,9 +7,9 @@ import io
 import pytest
 import torch
 
-from spcoae_torch.factory import paper_model
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.factory import paper_model
 from spcoae_torch.observation import Observation
-from spcoae_torch.smc import ParticleFilter
 
 DATA = [
     ([0.1 * n, (-1) ** n * 0.5 + n % 3], [["kitchen"], ["bedroom", "bed"], ["toilet"]][n % 3])
@@ -42,7 +42,7 @@ def test_checkpoint_of_another_model_is_refused():
     pf = run(ParticleFilter(paper_model(), 20, seed=0), DATA[:2])
     from dataclasses import replace
 
-    from spcoae_torch.hyperparams import Hyperparameters
+    from spcoae_torch.engine.hyperparams import Hyperparameters
 
     other = ParticleFilter(paper_model(replace(Hyperparameters(), L=5)), 20)
     with pytest.raises(ValueError, match="L"):

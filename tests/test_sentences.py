@@ -15,8 +15,7 @@ import torch
 from shared_data import HOMES, need
 
 from spcoae_torch.envs import load_environment
-from spcoae_torch.paths import room_sentences_root, sigverse_root
-from spcoae_torch.sentences import (
+from spcoae_torch.language.sentences import (
     CORPUS_FILE,
     SentenceCorpus,
     SentenceError,
@@ -27,7 +26,8 @@ from spcoae_torch.sentences import (
     room_type_mapping,
     room_type_of,
 )
-from spcoae_torch.text import SentencePipeline
+from spcoae_torch.language.text import SentencePipeline
+from spcoae_torch.paths import room_sentences_root, sigverse_root
 
 #: The corpus's table (shared/datasets/room_sentences/README.md): captions, images.
 CORPUS_TABLE = {
@@ -72,7 +72,9 @@ def corpus_of(groups: dict[str, list[tuple[int | None, str]]]) -> SentenceCorpus
 # ---------------------------------------------------------------------- the corpus
 def test_builtin_sentences_cover_every_room_type_of_the_mapping(builtin):
     data = json.loads(
-        (Path(__file__).parents[1] / "spcoae_torch" / "data" / "room_types.json").read_text()
+        (
+            Path(__file__).parents[1] / "spcoae_torch" / "language" / "data" / "room_types.json"
+        ).read_text()
     )
     assert builtin.builtin and builtin.source == "built-in"
     assert set(builtin.room_types) == set(data["room_types"]) == set(CORPUS_TABLE)

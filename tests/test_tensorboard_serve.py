@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from spcoae_torch.session import explore
+from spcoae_torch.exploration.session import explore
 
 
 def free_port() -> int:

@@ -15,8 +15,8 @@ from pathlib import Path
 import nltk
 import pytest
 
-from spcoae_torch import text
-from spcoae_torch.text import (
+from spcoae_torch.language import text
+from spcoae_torch.language.text import (
     SentencePipeline,
     TextWarning,
     remove_non_letters,
@@ -237,7 +237,7 @@ def test_paper_sentences_on_nltk_path(tmp_path):
         f"""
         import json, warnings
         warnings.simplefilter("error")
-        from spcoae_torch.text import SentencePipeline
+        from spcoae_torch.language.text import SentencePipeline
         auto, strict = SentencePipeline(), SentencePipeline.from_nltk()
         sentences = {json.dumps(list(PAPER) + [PROBE])}
         print(json.dumps({{

@@ -13,10 +13,10 @@ from reference import enumerate_posterior
 from scipy.special import betaln, logsumexp
 from test_filter_exact import ONE_WORD, XS, H, bags_of, build
 
-from models.base import Component, Stats, one_hot_slots
-from spcoae_torch.model import SpatialConceptModel
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.models.base import Component, Stats, one_hot_slots
 from spcoae_torch.observation import Observation
-from spcoae_torch.smc import ParticleFilter
 
 A, B = 0.7, 1.3
 FLAGS = [1, 1, 0, 0]

@@ -10,7 +10,7 @@ from spcoae_torch.envs.errors import EnvError
 from spcoae_torch.envs.generator import generate_flat6, generate_home, generate_office
 from spcoae_torch.envs.rosmap import load_ros_environment
 from spcoae_torch.envs.sigverse import is_home_folder, load_sigverse
-from spcoae_torch.paths import sigverse_root
+from spcoae_torch.paths import data_root_search, sigverse_root
 
 #: What :func:`load_environment` accepts, for messages and ``--help``.
 SPEC_HELP = (
@@ -73,7 +73,10 @@ def load_environment(
             raise EnvError(f"{folder}: not a SIGVerse home folder (no map/ and position/)")
         _check_keys(kw, _SIGVERSE_KEYS, text)
         return load_sigverse(folder, mode=mode, **kw)
-    raise EnvError(f"unknown environment {text!r}: expected {SPEC_HELP} (SIGVerse root: {root})")
+    raise EnvError(
+        f"unknown environment {text!r}: expected {SPEC_HELP} (SIGVerse homes by name in "
+        f"{root}; {data_root_search()})"
+    )
 
 
 def _seed(text: str, spec: str) -> int:

@@ -38,7 +38,7 @@ from spcoae_torch.envs.environment import (
 from spcoae_torch.envs.errors import DatasetError, MapError
 from spcoae_torch.envs.occupancy import OccupancyMap
 from spcoae_torch.envs.travel import geodesic_labels, snap_to_free
-from spcoae_torch.paths import sigverse_root
+from spcoae_torch.paths import data_root_search, sigverse_root
 
 #: The modes of :func:`load_sigverse`.
 MODES = ("grid", "spoken", "teaching")
@@ -122,8 +122,8 @@ def home_folders(root: str | Path | None = None) -> list[Path]:
     root = Path(root) if root is not None else sigverse_root()
     if not root.is_dir():
         raise DatasetError(
-            f"{root}: the SIGVerse 3LDK folder does not exist (set SPCOAE_SIGVERSE or pass the "
-            "data root)"
+            f"{root}: the SIGVerse 3LDK folder does not exist (pass --data-root, set "
+            f"SPCOAE_DATA or SPCOAE_SIGVERSE; {data_root_search()})"
         )
     return sorted(p for p in root.iterdir() if p.is_dir() and is_home_folder(p))
 
@@ -139,7 +139,9 @@ def resolve_home(spec: str | Path, data_root: str | Path | None = None) -> Path:
     candidate = root / str(spec)
     if candidate.is_dir() and is_home_folder(candidate):
         return candidate
-    raise DatasetError(f"{spec}: no such SIGVerse home folder (looked in {root})")
+    raise DatasetError(
+        f"{spec}: no such SIGVerse home folder (looked in {root}; {data_root_search()})"
+    )
 
 
 def x_offset_of(folder: Path) -> float:

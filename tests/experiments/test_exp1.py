@@ -13,14 +13,14 @@ import pytest
 import torch
 from scipy import stats as scipy_stats
 
-from experiments.aggregate import TABLE_COLUMNS, TESTED, table_markdown
-from experiments.exp1 import plan_exp1, run_exp1
-from experiments.homes import Home, resolve_homes
-from experiments.methods import Method, parse_method, parse_methods
-from experiments.runner import run_all, status
-from experiments.stats import STATS_COLUMNS, pairwise, welch
 from spcoae_torch.cli import main
 from spcoae_torch.errors import UserError
+from spcoae_torch.experiments.aggregate import TABLE_COLUMNS, TESTED, table_markdown
+from spcoae_torch.experiments.exp1 import plan_exp1, run_exp1
+from spcoae_torch.experiments.homes import Home, resolve_homes
+from spcoae_torch.experiments.methods import Method, parse_method, parse_methods
+from spcoae_torch.experiments.runner import run_all, status
+from spcoae_torch.experiments.stats import STATS_COLUMNS, pairwise, welch
 
 HOME = "home=default:11"  # the generated home of seed 11: 6 rooms, 44 candidates
 MINI = dict(
@@ -66,8 +66,8 @@ def test_every_output_is_written(mini):
 
 
 def test_place_pairs_cover_every_pair_of_places(mini):
-    from experiments.place_pairs import PAIR_COLUMNS
     from spcoae_torch.envs import load_environment
+    from spcoae_torch.experiments.place_pairs import PAIR_COLUMNS
 
     out, _ = mini
     rows = rows_of(out / "place_pairs.csv")
@@ -305,9 +305,9 @@ def test_on_a_sigverse_home(tmp_path, sigverse_dir):
 
 
 def test_a_method_particle_override_wins(tmp_path):
-    from experiments.exp1 import plan_exp1
-    from experiments.homes import resolve_homes
-    from experiments.methods import parse_method
+    from spcoae_torch.experiments.exp1 import plan_exp1
+    from spcoae_torch.experiments.homes import resolve_homes
+    from spcoae_torch.experiments.methods import parse_method
 
     runs = plan_exp1(
         tmp_path,

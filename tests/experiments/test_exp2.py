@@ -7,7 +7,7 @@ import json
 import pytest
 import torch
 
-from experiments.exp2 import run_experiment2, stopping_step
+from spcoae_torch.experiments.exp2 import run_experiment2, stopping_step
 
 
 @pytest.fixture(scope="module")

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from experiments.image_margins import image_margins
-from models import VisionFeatures
+from spcoae_torch.experiments.image_margins import image_margins
+from spcoae_torch.models import VisionFeatures
 
 F64 = torch.float64
 

@@ -7,8 +7,8 @@ import itertools
 import numpy as np
 import pytest
 
-from experiments.methods import Method
-from experiments.place_pairs import same_label_rates, summary_rows
+from spcoae_torch.experiments.methods import Method
+from spcoae_torch.experiments.place_pairs import same_label_rates, summary_rows
 
 
 def brute_force(truth, labels, weights, P):

@@ -9,9 +9,9 @@ import json
 import pytest
 import torch
 
-from experiments.prelim import PATTERNS, TABLE_COLUMNS, parse_patterns, run_prelim
 from spcoae_torch.cli import main
 from spcoae_torch.errors import UserError
+from spcoae_torch.experiments.prelim import PATTERNS, TABLE_COLUMNS, parse_patterns, run_prelim
 
 MINI = dict(home="default:11", patterns="C,G,H", trials=2, steps=5, progress=False)
 

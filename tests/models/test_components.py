@@ -17,10 +17,10 @@ import torch
 from reference import dirichlet_multinomial_log_evidence, niw_log_marginal, polya_log_evidence
 from scipy.special import gammaln, logsumexp
 
-from models.bag_of_words import BagOfWords
-from models.base import Component
-from models.gaussian_position import GaussianPosition
-from models.vision_features import VisionFeatures
+from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.models.base import Component
+from spcoae_torch.models.gaussian_position import GaussianPosition
+from spcoae_torch.models.vision_features import VisionFeatures
 
 F64 = torch.float64
 CPU = torch.device("cpu")

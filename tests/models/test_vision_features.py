@@ -10,14 +10,14 @@ import torch
 from reference import dirichlet_multinomial_log_evidence
 from scipy.stats import dirichlet
 
-import models.vision_features as vision_module
-from models import VisionFeatures
+import spcoae_torch.models.vision_features as vision_module
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.factory import paper_model
+from spcoae_torch.engine.hyperparams import Hyperparameters
 from spcoae_torch.envs.errors import DatasetError
 from spcoae_torch.envs.features import load_googlenet_features
-from spcoae_torch.factory import paper_model
-from spcoae_torch.hyperparams import Hyperparameters
+from spcoae_torch.models import VisionFeatures
 from spcoae_torch.observation import Observation
-from spcoae_torch.smc import ParticleFilter
 
 F64 = torch.float64
 CPU = torch.device("cpu")

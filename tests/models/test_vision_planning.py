@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 import torch
 
-from models import BagOfWords, GaussianPosition, VisionFeatures
-from planners import EntropyPlanner, InformationGain
-from spcoae_torch.concept_prior import ConceptPrior
-from spcoae_torch.model import SpatialConceptModel
+from spcoae_torch.engine.concept_prior import ConceptPrior
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.models import BagOfWords, GaussianPosition, VisionFeatures
+from spcoae_torch.planners import EntropyPlanner, InformationGain
 
 F64 = torch.float64
 CPU = torch.device("cpu")

@@ -16,13 +16,13 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from models.bag_of_words import BagOfWords
-from models.base import Component, Stats, one_hot_slots
-from models.gaussian_position import GaussianPosition
-from spcoae_torch.concept_prior import ConceptPrior
-from spcoae_torch.model import SpatialConceptModel
-from spcoae_torch.particles import Genealogy, ParticleState
-from spcoae_torch.smc import ParticleFilter
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.concept_prior import ConceptPrior
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.engine.particles import Genealogy, ParticleState
+from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.models.base import Component, Stats, one_hot_slots
+from spcoae_torch.models.gaussian_position import GaussianPosition
 
 DTYPE = torch.float64
 WORDS = ["kitchen", "bedroom", "toilet"]

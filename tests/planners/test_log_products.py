@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from planners.tables import log_matmat, log_matvec
+from spcoae_torch.planners.tables import log_matmat, log_matvec
 
 
 def test_log_matmat_is_logsumexp_of_the_sums():

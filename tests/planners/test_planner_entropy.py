@@ -11,10 +11,10 @@ import torch
 from planner_reference import DTYPE, WORDS, enumerated_state, filtered_state, tiny_model
 from scipy.stats import spearmanr
 
-from planners import EntropyPlanner, InformationGain
-from planners.entropy import grouped_entropy, history_groups, prior_entropy_change
-from spcoae_torch.particles import Genealogy, ParticleState
-from spcoae_torch.smc import ParticleFilter
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.particles import Genealogy, ParticleState
+from spcoae_torch.planners import EntropyPlanner, InformationGain
+from spcoae_torch.planners.entropy import grouped_entropy, history_groups, prior_entropy_change
 
 
 def random_observations(seed: int, N: int = 8):

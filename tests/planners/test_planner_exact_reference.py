@@ -23,8 +23,8 @@ from planner_reference import (
     tiny_model,
 )
 
-from planners import InformationGain
-from spcoae_torch.smc import ParticleFilter
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.planners import InformationGain
 
 FORMS = ["paper", "conditional", "bayes"]
 SEEDS = range(16)

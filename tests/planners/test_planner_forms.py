@@ -7,7 +7,7 @@ import pytest
 import torch
 from planner_reference import DTYPE, WORDS, brute_force_ig, filtered_state, kl, tiny_model
 
-from planners import InformationGain
+from spcoae_torch.planners import InformationGain
 
 
 def random_state(seed: int, *, R: int = 300, N: int = 8):

@@ -9,8 +9,8 @@ import pytest
 import torch
 from planner_reference import DTYPE, WORDS, Flag, brute_force_ig, filtered_state, tiny_model
 
-from planners import EntropyPlanner, InformationGain
-from planners.tables import PseudoObservationTables
+from spcoae_torch.planners import EntropyPlanner, InformationGain
+from spcoae_torch.planners.tables import PseudoObservationTables
 
 
 def state_with_flag(attach: str, seed: int = 0):
@@ -123,7 +123,7 @@ def test_given_modalities_on_either_index(attach, given, units):
 
 def test_unique_rows_survives_a_projection_collision():
     """Rows that differ below the rounding of their projection are still told apart."""
-    from models.base import unique_rows
+    from spcoae_torch.models.base import unique_rows
 
     keys = torch.tensor([[1e17, 1.0], [1e17, 2.0], [1e17, 1.0], [0.0, 0.0]], dtype=DTYPE)
     inverse, first = unique_rows(keys)

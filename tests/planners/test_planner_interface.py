@@ -7,7 +7,7 @@ import pytest
 import torch
 from planner_reference import CANDIDATES, DTYPE, OBSERVATIONS, filtered_state, tiny_model
 
-from planners import (
+from spcoae_torch.planners import (
     PLANNERS,
     EntropyPlanner,
     IGMin,
@@ -215,10 +215,10 @@ def test_bad_options(build, match):
 
 
 def test_exact_mode_needs_a_finite_support():
-    from models.bag_of_words import BagOfWords
-    from models.gaussian_position import GaussianPosition
-    from spcoae_torch.concept_prior import ConceptPrior
-    from spcoae_torch.model import SpatialConceptModel
+    from spcoae_torch.engine.concept_prior import ConceptPrior
+    from spcoae_torch.engine.model import SpatialConceptModel
+    from spcoae_torch.models.bag_of_words import BagOfWords
+    from spcoae_torch.models.gaussian_position import GaussianPosition
 
     model = SpatialConceptModel(
         [GaussianPosition(), BagOfWords(vocabulary=["a", "b"], pseudo_length="observed")],

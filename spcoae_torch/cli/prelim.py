@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spcoae_torch.commands.exp1 import check_counts
+from spcoae_torch.cli.exp1 import check_counts
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -41,7 +41,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from experiments.prelim import run_prelim
+    from spcoae_torch.experiments.prelim import run_prelim
 
     check_counts(args)
     run_prelim(

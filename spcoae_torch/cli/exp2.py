@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spcoae_torch.commands.options import add_threads, apply_threads
+from spcoae_torch.cli.options import add_threads, apply_threads
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -57,7 +57,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from experiments.exp2 import run_experiment2
+    from spcoae_torch.experiments.exp2 import run_experiment2
 
     apply_threads(args)
     result = run_experiment2(

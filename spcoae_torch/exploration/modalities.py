@@ -2,7 +2,7 @@
 
 A run's configuration lists them (``"modalities": ["vision"]``, ``spcoae explore --modality
 vision``, a method ``ig-cost+vision``); each name gives the component added to the model
-(:func:`spcoae_torch.factory.paper_model`'s ``extra``) and the per-candidate entry of the
+(:func:`spcoae_torch.engine.factory.paper_model`'s ``extra``) and the per-candidate entry of the
 environment (:attr:`Environment.extras`) that the teacher reads for it. A name may carry the
 component's numeric options, ``NAME[:KEY=VALUE]...`` (``vision:total=0.25:alpha=1``). Adding
 a modality to the commands is one entry of :data:`MODALITIES`; the engine, the planners and the
@@ -14,9 +14,9 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 
-from models.base import Component
-from models.vision_features import VisionFeatures
 from spcoae_torch.errors import UserError
+from spcoae_torch.models.base import Component
+from spcoae_torch.models.vision_features import VisionFeatures
 
 
 @dataclass(frozen=True)

@@ -20,8 +20,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.envs import Environment
-from spcoae_torch.smc import ParticleFilter
 
 
 class ExplorationOver(Exception):
@@ -90,7 +90,8 @@ class Explorer:
 
     Args:
         filter: the particle filter (online learning).
-        planner: a :class:`planners.base.Planner` (see :func:`planners.make_planner`).
+        planner: a :class:`~spcoae_torch.planners.base.Planner` (see
+            :func:`~spcoae_torch.planners.make_planner`).
         env: the environment (map, candidates, travel costs).
         revisits: allow choosing a visited candidate again (Experiment II) or not (I).
         stop_below: stop once the largest IG stays below this for ``patience`` steps.

@@ -15,9 +15,9 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from models.base import Component, Stats
-from spcoae_torch.concept_prior import ConceptPrior
-from spcoae_torch.particles import ParticleState
+from spcoae_torch.engine.concept_prior import ConceptPrior
+from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.models.base import Component, Stats
 
 Encoded = dict[str, Tensor]
 

@@ -1,6 +1,6 @@
 """Per-step measurements of an exploration, and their TensorBoard log.
 
-:func:`measure` turns a finished :class:`~spcoae_torch.explorer.Step` into one row of
+:func:`measure` turns a finished :class:`~spcoae_torch.exploration.explorer.Step` into one row of
 numbers (the columns of ``steps.csv``); :class:`TensorBoardMonitor` writes each row as scalars,
 the IG over candidates as a histogram, and every few steps a picture of the map and the top-5
 words of each position distribution by PMI.
@@ -16,11 +16,11 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
-from models.bag_of_words import BagOfWords
-from spcoae_torch.evaluation import learning_scores, padded_assignments
-from spcoae_torch.explorer import Explorer, Step
-from spcoae_torch.figures import draw_learned
-from spcoae_torch.pmi import top_words
+from spcoae_torch.exploration.explorer import Explorer, Step
+from spcoae_torch.language.pmi import top_words
+from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.records.evaluation import learning_scores, padded_assignments
+from spcoae_torch.records.figures import draw_learned
 
 COLUMNS = [
     "step",

@@ -4,10 +4,10 @@
   ``../shared/datasets/room_sentences``; COCO captions that name one room type), or, with a
   :class:`SentenceWarning`, the small built-in set where the corpus is absent.
 - :func:`room_type_mapping` / :func:`room_type_of`: place names (``bedroom_B``, ``リビング``)
-  to the corpus's room types, from the data file ``spcoae_torch/data/room_types.json``.
+  to the corpus's room types, from the data file ``spcoae_torch/language/data/room_types.json``.
 - :class:`SentenceTeacher`: at each visit of a candidate, a different sentence about the room
   type of its place, drawn without replacement (seeded), turned into a bag of words by a
-  :class:`~spcoae_torch.text.SentencePipeline`.
+  :class:`~spcoae_torch.language.text.SentencePipeline`.
 """
 
 from __future__ import annotations
@@ -27,9 +27,9 @@ import numpy as np
 from spcoae_torch.envs.environment import Environment
 from spcoae_torch.envs.teacher import Teacher
 from spcoae_torch.errors import UserError
+from spcoae_torch.language.text import SentencePipeline, default_pipeline
 from spcoae_torch.observation import Observation
-from spcoae_torch.paths import room_sentences_root
-from spcoae_torch.text import SentencePipeline, default_pipeline
+from spcoae_torch.paths import data_root_search, room_sentences_root
 
 #: The corpus file inside the room-sentence folder.
 CORPUS_FILE = "coco_val2017_room_captions.json"
@@ -134,7 +134,7 @@ class SentenceCorpus:
     @classmethod
     def builtin_set(cls) -> SentenceCorpus:
         """The small built-in set (a few sentences per room type, written for the project)."""
-        text = resources.files("spcoae_torch").joinpath("data", "builtin_sentences.json")
+        text = resources.files("spcoae_torch.language").joinpath("data", "builtin_sentences.json")
         data = json.loads(text.read_text(encoding="utf-8"))
         return cls.from_dict(data, "built-in", builtin=True)
 
@@ -156,7 +156,10 @@ def load_sentences(root: str | Path | None = None, *, fallback: bool = True) -> 
     file = path if path.suffix.lower() == ".json" else path / CORPUS_FILE
     if file.is_file():
         return SentenceCorpus.from_json(file)
-    message = f"the room-sentence corpus is not at {file} (set SPCOAE_SENTENCES to its folder)"
+    message = (
+        f"the room-sentence corpus is not at {file} (pass --data-root, set SPCOAE_DATA or "
+        f"SPCOAE_SENTENCES; {data_root_search()})"
+    )
     if not fallback:
         raise SentenceError(message)
     corpus = SentenceCorpus.builtin_set()
@@ -184,9 +187,9 @@ def room_type_mapping(path: str | Path | None = None) -> dict[str, str]:
             package's ``data/room_types.json``.
     """
     if path is None:
-        file = resources.files("spcoae_torch").joinpath("data", "room_types.json")
+        file = resources.files("spcoae_torch.language").joinpath("data", "room_types.json")
         data = json.loads(file.read_text(encoding="utf-8"))
-        source = "spcoae_torch/data/room_types.json"
+        source = "spcoae_torch/language/data/room_types.json"
     else:
         try:
             data = json.loads(Path(path).read_text(encoding="utf-8"))

@@ -18,7 +18,7 @@ import pyro.distributions as dist
 import torch
 from torch import Tensor
 
-from spcoae_torch.hyperparams import Hyperparameters
+from spcoae_torch.engine.hyperparams import Hyperparameters
 
 
 def spatial_concept_program(

@@ -5,12 +5,12 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Literal
 
-from models.bag_of_words import BagOfWords, Predictive
-from models.base import Component
-from models.gaussian_position import GaussianPosition
-from spcoae_torch.concept_prior import ConceptPrior
-from spcoae_torch.hyperparams import Hyperparameters
-from spcoae_torch.model import SpatialConceptModel
+from spcoae_torch.engine.concept_prior import ConceptPrior
+from spcoae_torch.engine.hyperparams import Hyperparameters
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.models.bag_of_words import BagOfWords, Predictive
+from spcoae_torch.models.base import Component
+from spcoae_torch.models.gaussian_position import GaussianPosition
 
 
 def paper_model(

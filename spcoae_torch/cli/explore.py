@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spcoae_torch.commands.options import add_threads, apply_threads
+from spcoae_torch.cli.options import add_threads, apply_threads
 from spcoae_torch.errors import UserError
 
 
@@ -135,7 +135,7 @@ OPTION_KEYS = (
 
 
 def run(args: argparse.Namespace) -> int:
-    from spcoae_torch.session import configure, explore
+    from spcoae_torch.exploration.session import configure, explore
 
     apply_threads(args)
 
@@ -161,7 +161,7 @@ def run(args: argparse.Namespace) -> int:
             f"{' '.join(options['modalities'])}"
         )
     if args.interactive:
-        from spcoae_torch.interactive import PromptTeacher as teacher
+        from spcoae_torch.exploration.interactive import PromptTeacher as teacher
     try:
         summary = explore(
             out,

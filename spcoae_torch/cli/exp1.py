@@ -63,7 +63,7 @@ def check_counts(args: argparse.Namespace) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from experiments.exp1 import run_exp1
+    from spcoae_torch.experiments.exp1 import run_exp1
 
     check_counts(args)
     rows = run_exp1(

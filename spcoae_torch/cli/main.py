@@ -9,8 +9,18 @@ import warnings
 from collections.abc import Sequence
 
 from spcoae_torch import __version__
-from spcoae_torch.commands import COMMAND_MODULES
 from spcoae_torch.errors import UserError
+
+#: The subcommand modules: each defines ``register(subparsers)``, which adds one subcommand
+#: whose parser has ``func`` set (via ``set_defaults``) to a callable taking the parsed
+#: arguments and returning the exit code. Add a module here to add a subcommand.
+COMMAND_MODULES: list[str] = [
+    "spcoae_torch.cli.show_env",
+    "spcoae_torch.cli.explore",
+    "spcoae_torch.cli.exp2",
+    "spcoae_torch.cli.exp1",
+    "spcoae_torch.cli.prelim",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -43,7 +53,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except UserError as error:
         print(f"spcoae: error: {error}", file=sys.stderr)
         return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -2,7 +2,7 @@
 
 This is the glue the ``spcoae explore`` command and the experiment runners share: it composes
 an environment, the paper's model, a particle filter, a planner and the explorer, and keeps
-the run's folder (:class:`~spcoae_torch.run_store.RunFolder`) up to date at every step.
+the run's folder (:class:`~spcoae_torch.exploration.run_store.RunFolder`) up to date at every step.
 """
 
 from __future__ import annotations
@@ -17,19 +17,19 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from planners.information_gain import SAMPLERS
-from planners.registry import make_planner, planner_options
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.factory import paper_model
+from spcoae_torch.engine.hyperparams import Hyperparameters
 from spcoae_torch.envs import EnvError, Environment, load_environment
 from spcoae_torch.errors import UserError
-from spcoae_torch.explorer import Explorer, Step
-from spcoae_torch.factory import paper_model
-from spcoae_torch.hyperparams import Hyperparameters
-from spcoae_torch.metrics import lsr, nms
-from spcoae_torch.modalities import check_modalities, extra_components, teacher_sources
-from spcoae_torch.monitor import COLUMNS, TensorBoardMonitor, learned_figure, measure
+from spcoae_torch.exploration.explorer import Explorer, Step
+from spcoae_torch.exploration.modalities import check_modalities, extra_components, teacher_sources
+from spcoae_torch.exploration.monitor import COLUMNS, TensorBoardMonitor, learned_figure, measure
+from spcoae_torch.exploration.run_store import RunFolder
 from spcoae_torch.observation import Observation
-from spcoae_torch.run_store import RunFolder
-from spcoae_torch.smc import ParticleFilter
+from spcoae_torch.planners.information_gain import SAMPLERS
+from spcoae_torch.planners.registry import make_planner, planner_options
+from spcoae_torch.records.metrics import lsr, nms
 
 HYPERPARAMETERS = {
     "experiment1": Hyperparameters.experiment1,
@@ -57,7 +57,7 @@ DEFAULTS: dict[str, Any] = {
     "image_every": 5,
     "pseudo_length": 1,
     "resampling": "multinomial",
-    "modalities": [],  # optional modalities beside position + words (spcoae_torch.modalities)
+    "modalities": [],  # optional modalities beside position + words (exploration.modalities)
 }
 
 

@@ -17,9 +17,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from spcoae_torch.metrics import weighted_ari
-from spcoae_torch.model import SpatialConceptModel
-from spcoae_torch.particles import ParticleState
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.records.metrics import weighted_ari
 
 
 def predictive_assignments(

@@ -21,10 +21,10 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from spcoae_torch.model import Encoded, SpatialConceptModel
-from spcoae_torch.particles import ParticleState
+from spcoae_torch.engine.model import Encoded, SpatialConceptModel
+from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.engine.resampling import get_resampler
 from spcoae_torch.rng import categorical
-from spcoae_torch.smc.resampling import get_resampler
 
 
 @dataclass(frozen=True)
@@ -71,7 +71,7 @@ class ParticleFilter:
     Args:
         model: the composed model (components and the prior over (C, i)).
         num_particles: R (1000 in the paper).
-        resampling: a name from :data:`~spcoae_torch.smc.resampling.RESAMPLERS`.
+        resampling: a name from :data:`~spcoae_torch.engine.resampling.RESAMPLERS`.
         ess_threshold: ``None`` resamples every step (the paper); a fraction in (0, 1]
             resamples only when ESS < ``ess_threshold · R``.
         device, dtype: where the particles live (float64 on the CPU by default).

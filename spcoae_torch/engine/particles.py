@@ -8,7 +8,7 @@ from functools import cached_property
 import torch
 from torch import Tensor
 
-from models.base import Stats
+from spcoae_torch.models.base import Stats
 
 
 @dataclass(frozen=True)
