@@ -153,14 +153,23 @@ class BagOfWords(Component):
                 dot = torch.einsum("...g,rlg->...rl", x.squeeze(-2), log_phi)
             else:
                 dot = torch.einsum("...rg,rlg->...rl", x, log_phi)
-            return dot - words.unsqueeze(-1) * torch.log(total + G * self.beta)
+            # xlogy: an empty bag contributes 0 · log(...) = 0 even when the normaliser is 0
+            # (no word known yet, G = 0), where a plain product would give 0 · (-inf) = nan.
+            return dot - torch.xlogy(words.unsqueeze(-1), total + G * self.beta)
         a = counts + self.beta
         xl = x.unsqueeze(-2)  # [*B, R|1, 1, G]
         numerator = (torch.lgamma(a + xl) - torch.lgamma(a)).sum(-1)
-        denominator = torch.lgamma(total + G * self.beta + words.unsqueeze(-1)) - torch.lgamma(
-            total + G * self.beta
-        )
-        return numerator - denominator
+        return numerator - self._log_rising(total + G * self.beta, words.unsqueeze(-1))
+
+    @staticmethod
+    def _log_rising(base: Tensor, length: Tensor) -> Tensor:
+        """``log Γ(base + length) - log Γ(base)``, the log rising factorial, and exactly 0
+        where ``length`` is 0 (an empty bag), also at ``base = 0`` where both terms are inf."""
+        base, length = torch.broadcast_tensors(base, length)
+        empty = length == 0
+        safe = torch.where(empty, torch.ones_like(base), base)
+        value = torch.lgamma(safe + length) - torch.lgamma(safe)
+        return torch.where(empty, torch.zeros_like(value), value)
 
     def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         counts, x = self._pad(stats["counts"]), self._pad(x)
@@ -185,6 +194,8 @@ class BagOfWords(Component):
         a = self._pad(stats["counts"]) + self.beta  # [R, L, G]
         R, L, G = a.shape
         batch = slot.shape[:-1]
+        if G == 0:  # no word known yet: the only utterance is the empty bag
+            return a.new_zeros(*batch, R, 0)
         alpha = a.expand(*batch, R, L, G).gather(-2, slot[..., None, None].expand(*batch, R, 1, G))
         alpha = alpha.squeeze(-2).reshape(-1, G)  # [N, G]
         lengths = self._lengths(alpha.shape[0], generator).unsqueeze(-1)  # [N, 1]
