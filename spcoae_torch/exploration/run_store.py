@@ -14,6 +14,7 @@ import json
 import math
 import os
 import shutil
+import warnings
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,13 @@ import numpy as np
 import torch
 
 from spcoae_torch.errors import UserError
+from spcoae_torch.exploration.run_files import (
+    TornLogWarning,
+    read_checkpoint,
+    read_log,
+    rewrite_log,
+    write_checkpoint,
+)
 
 CONFIG, LOG, CHECKPOINT = "config.json", "observations.jsonl", "checkpoint.pt"
 OUTPUTS = (CONFIG, LOG, CHECKPOINT, "steps.csv", "summary.json", "final.png", "tensorboard")
@@ -87,47 +95,40 @@ class RunFolder:
             os.fsync(handle.fileno())
 
     def observations(self) -> list[dict[str, Any]]:
-        """Every complete record of the log (a torn last line is ignored)."""
-        path = self.path / LOG
-        if not path.exists():
-            return []
-        records = []
-        lines = path.read_text(encoding="utf-8").splitlines()
-        for number, line in enumerate(lines, 1):
-            try:
-                records.append(json.loads(line))
-            except json.JSONDecodeError:
-                if number == len(lines):
-                    break  # a write cut short by a crash: that step is redone
-                raise UserError(f"{path}, line {number}, is corrupt") from None
-        return records
+        """Every complete record of the log, checked (:func:`~.run_files.read_log`): a torn
+        last line is left out with a :class:`~.run_files.TornLogWarning`.
+
+        Raises:
+            LogError: a damaged line before the last, or a record with a wrong field.
+        """
+        return read_log(self.path / LOG).records
 
     def truncate_log(self, keep: int) -> None:
-        """Keep the first ``keep`` records (drop a torn tail before appending again)."""
-        records = self.observations()[:keep]
-        tmp = self.path / (LOG + ".tmp")
-        tmp.write_text(
-            "".join(json.dumps(r, ensure_ascii=False) + "\n" for r in records), encoding="utf-8"
-        )
-        os.replace(tmp, self.path / LOG)
+        """Keep the first ``keep`` records: a torn tail is dropped from the file (rewritten
+        atomically) before appending again; a clean log of at most ``keep`` records is left
+        as it is."""
+        path = self.path / LOG
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", TornLogWarning)  # observations() has said it
+            contents = read_log(path)
+        if path.exists() and (not contents.clean or keep < len(contents.lines)):
+            rewrite_log(path, contents.lines[:keep])
 
     # -- checkpoints -------------------------------------------------------------------------
     def save_checkpoint(self, state: Mapping[str, Any]) -> None:
-        tmp = self.path / (CHECKPOINT + ".tmp")
-        torch.save(dict(state), tmp)
-        os.replace(tmp, self.path / CHECKPOINT)
+        """Write ``state`` atomically, as plain data only (:func:`~.run_files.plain_state`)."""
+        write_checkpoint(self.path / CHECKPOINT, state)
 
     def load_checkpoint(self) -> dict[str, Any] | None:
+        """The checkpoint, loaded with ``weights_only=True``; ``None`` when there is none.
+
+        Raises:
+            CheckpointError: a damaged file, not a checkpoint, or one holding objects.
+        """
         path = self.path / CHECKPOINT
         if not path.exists():
             return None
-        try:
-            return torch.load(path, weights_only=False)
-        except Exception as error:  # noqa: BLE001 - any unpickling failure means corrupt
-            raise UserError(
-                f"{path} is corrupt and cannot be loaded ({error}); the "
-                f"observations are safe in {self.path / LOG}"
-            ) from None
+        return read_checkpoint(path, self.path / LOG)
 
     # -- final outputs -----------------------------------------------------------------------
     def write_json(self, name: str, value: Any) -> None:
