@@ -13,7 +13,7 @@ A labels file is YAML (or JSON) beside a map::
 Every place needs pixels or points. Each candidate takes the place of the labelled cell or
 point nearest to it by walking through free cells (for a room image, the candidate's own
 cell). Points must fall on the map; a point on a cell that is not free is snapped to the
-nearest free one.
+nearest free one when that lies within :data:`MAX_SNAP` (0.5 m), and refused otherwise.
 """
 
 from __future__ import annotations
@@ -28,8 +28,19 @@ import yaml
 from PIL import Image, UnidentifiedImageError
 
 from spcoae_torch.envs.errors import LabelsError
-from spcoae_torch.envs.occupancy import OccupancyMap
+from spcoae_torch.envs.occupancy import (
+    OCCUPIED,
+    UNKNOWN,
+    OccupancyMap,
+    image_size_problem,
+    one_line,
+)
 from spcoae_torch.envs.travel import geodesic_labels, snap_to_free
+
+#: How far (m) a labelled point on a cell that is not free may be moved to the nearest free
+#: cell: a slip beside a wall is; a point deep inside an obstacle or outside the building is
+#: refused (the SIGVerse teaching points move at most 0.41 m).
+MAX_SNAP = 0.5
 
 
 @dataclass(eq=False)
@@ -69,7 +80,7 @@ def load_labels(path: str | Path, occupancy: OccupancyMap) -> PlaceLabels:
     try:
         meta = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError) as error:
-        raise LabelsError(f"{path}: not a valid YAML/JSON file ({error})") from None
+        raise LabelsError(f"{path}: not a valid YAML/JSON file ({one_line(error)})") from None
     if not isinstance(meta, dict) or not isinstance(meta.get("places"), list) or not meta["places"]:
         raise LabelsError(f"{path}: a labels file needs a non-empty list 'places'")
     _check_map_name(meta, path, occupancy)
@@ -89,7 +100,7 @@ def load_labels(path: str | Path, occupancy: OccupancyMap) -> PlaceLabels:
                     f"{path}: point ({x:g}, {y:g}) of place {names[p]!r} lies off the map "
                     f"{occupancy.source or ''}".rstrip()
                 )
-            seeds.append(snap_to_free(occupancy, pts)[0])
+            seeds.append(_snap_points(occupancy, pts, names[p], path))
             seed_place.append(np.full(len(pts), p, dtype=np.int64))
     all_places = np.concatenate(seed_place) if seed_place else np.zeros(0, dtype=np.int64)
     missing = [names[p] for p in range(len(names)) if p not in set(all_places.tolist())]
@@ -188,6 +199,25 @@ def _read_places(
     return names, words, points
 
 
+def _snap_points(occupancy: OccupancyMap, points: np.ndarray, name: str, path: Path) -> np.ndarray:
+    """``points [P, 2]`` moved to free cells; one farther than :data:`MAX_SNAP` from every
+    free cell is a mistake, not a slip beside a wall."""
+    snapped, _ = snap_to_free(occupancy, points)
+    moved = np.linalg.norm(snapped - points, axis=-1)
+    if moved.max() > MAX_SNAP:
+        k = int(np.argmax(moved))
+        (x, y), (row, col) = points[k], occupancy.world_to_cell(points[k])
+        kind = {OCCUPIED: "an occupied", UNKNOWN: "an unknown"}.get(
+            int(occupancy.grid[row, col]), "a free but unreachable"
+        )
+        raise LabelsError(
+            f"{path}: point ({x:g}, {y:g}) of place {name!r} lies on {kind} cell, "
+            f"{moved[k]:.1f} m from the nearest free cell (a point is moved to it only "
+            f"within {MAX_SNAP} m)"
+        )
+    return snapped
+
+
 def _read_image(
     image: Any, path: Path, occupancy: OccupancyMap, n_places: int
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -197,20 +227,29 @@ def _read_image(
     image_path = Path(image)
     if not image_path.is_absolute():
         image_path = path.parent / image_path
+    if not image_path.is_file():
+        raise LabelsError(f"{path}: the label image {image_path} does not exist")
+    problem = image_size_problem(image_path)
+    if problem is not None:
+        raise LabelsError(f"{path}: the label image {image_path} is damaged: {problem}")
+    unreadable = (OSError, UnidentifiedImageError, ValueError, Image.DecompressionBombError)
     try:
-        with Image.open(image_path) as opened:
+        opened = Image.open(image_path)
+    except unreadable as error:
+        raise _unreadable(path, image_path, error) from None
+    with opened:
+        width, height = opened.size  # from the header: compared before decoding
+        if (height, width) != occupancy.shape:
+            raise LabelsError(
+                f"{path}: the label image {image_path} is {width} x {height} "
+                f"but the map is {occupancy.shape[1]} x {occupancy.shape[0]}"
+            )
+        try:
             pixels = np.asarray(opened)
-    except FileNotFoundError:
-        raise LabelsError(f"{path}: the label image {image_path} does not exist") from None
-    except (OSError, UnidentifiedImageError, ValueError) as error:
-        raise LabelsError(f"{path}: cannot read the label image {image_path} ({error})") from None
+        except unreadable as error:
+            raise _unreadable(path, image_path, error) from None
     if pixels.ndim != 2:
         raise LabelsError(f"{path}: the label image {image_path} must have one channel")
-    if pixels.shape != occupancy.shape:
-        raise LabelsError(
-            f"{path}: the label image {image_path} is {pixels.shape[1]} x {pixels.shape[0]} "
-            f"but the map is {occupancy.shape[1]} x {occupancy.shape[0]}"
-        )
     pixels = pixels.astype(np.int64)
     if pixels.max() > n_places:
         raise LabelsError(
@@ -219,3 +258,7 @@ def _read_image(
         )
     rows, cols = np.nonzero((pixels > 0) & occupancy.free)
     return occupancy.cell_to_world(rows, cols).reshape(-1, 2), pixels[rows, cols] - 1
+
+
+def _unreadable(path: Path, image_path: Path, error: BaseException) -> LabelsError:
+    return LabelsError(f"{path}: cannot read the label image {image_path} ({one_line(error)})")

@@ -239,7 +239,7 @@ def _read_yaml(path: Path) -> Mapping[str, Any]:
     try:
         meta = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError) as error:
-        raise MapError(f"{path}: not a valid YAML file ({error})") from None
+        raise MapError(f"{path}: not a valid YAML file ({one_line(error)})") from None
     if not isinstance(meta, dict):
         raise MapError(f"{path}: a map YAML must be a mapping with image, resolution, origin")
     missing = [key for key in ("image", "resolution", "origin") if key not in meta]
@@ -303,9 +303,92 @@ def _check_size(meta: Mapping[str, Any], hw: tuple[int, int], image: Path, where
             )
 
 
+def one_line(error: BaseException) -> str:
+    """An error's message on one line (YAML errors span several, with a caret drawing)."""
+    return " ".join(str(error).split())
+
+
+#: The largest ratio of decompressed to compressed size that deflate (PNG) can reach.
+_DEFLATE_RATIO = 1032
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_CHANNELS = {0: 1, 2: 3, 3: 1, 4: 2, 6: 4}
+
+
+def image_size_problem(path: Path) -> str | None:
+    """What is wrong with the size an image's header declares, read before any pixel is
+    decoded (so a header claiming 10^9 x 10^9 pixels allocates nothing), or ``None``.
+
+    For PGM/PBM/PPM (binary and ASCII) and PNG the header's width and height must be > 0 and
+    the file must be long enough to hold that many pixels (for PNG: at the best compression
+    deflate can reach); other formats are left to Pillow.
+    """
+    with open(path, "rb") as handle:
+        head = handle.read(1024)
+    declared = _pnm_size(head) or _png_size(head)
+    if declared is None:
+        return None
+    width, height, least = declared
+    if width == 0 or height == 0:
+        return f"its header says {width} x {height} pixels: the image is empty"
+    size = path.stat().st_size
+    if least > size:
+        return (
+            f"its header says {width} x {height} pixels, which need at least {least} bytes, "
+            f"but the file has {size}: it is truncated or its header is wrong"
+        )
+    return None
+
+
+def _pnm_size(head: bytes) -> tuple[int, int, int] | None:
+    """``(width, height, least file bytes)`` from a Netpbm header (P1-P6), else ``None``."""
+    if len(head) < 2 or head[:1] != b"P" or head[1:2] not in (b"1", b"2", b"3", b"4", b"5", b"6"):
+        return None
+    kind = int(head[1:2])
+    tokens, pos = [], 2
+    while len(tokens) < (2 if kind in (1, 4) else 3):
+        while pos < len(head) and (head[pos : pos + 1].isspace() or head[pos : pos + 1] == b"#"):
+            if head[pos : pos + 1] == b"#":
+                end = head.find(b"\n", pos)
+                pos = len(head) if end < 0 else end
+            pos += 1
+        start = pos
+        while pos < len(head) and head[pos : pos + 1].isdigit():
+            pos += 1
+        if pos == start:
+            return None  # not a number where the header needs one: Pillow says what
+        tokens.append(int(head[start:pos]))
+    width, height = tokens[0], tokens[1]
+    offset = pos + 1  # one whitespace character ends the header
+    sample = 2 if kind not in (1, 4) and tokens[2] > 255 else 1
+    channels = 3 if kind in (3, 6) else 1
+    values = width * height * channels
+    if kind == 4:
+        least = offset + height * -(-width // 8)
+    elif kind in (5, 6):
+        least = offset + values * sample
+    elif kind == 1:
+        least = offset + values  # one character per pixel, separators optional
+    else:
+        least = offset + max(0, 2 * values - 1)  # one digit per value and a separator
+    return width, height, least
+
+
+def _png_size(head: bytes) -> tuple[int, int, int] | None:
+    """``(width, height, least file bytes)`` from a PNG's IHDR chunk, else ``None``."""
+    if len(head) < 26 or head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+        return None
+    width, height = int.from_bytes(head[16:20], "big"), int.from_bytes(head[20:24], "big")
+    bits = head[24] * _PNG_CHANNELS.get(head[25], 1)
+    raw = height * (1 + -(-width * bits // 8))  # each row: a filter byte and its samples
+    return width, height, raw // _DEFLATE_RATIO
+
+
 def _read_image(path: Path, where: Path) -> tuple[np.ndarray, bool]:
     """``[H, W, C]`` float64 pixel values on the 0..255 scale, and whether channel C-1 is
     alpha."""
+    problem = image_size_problem(path)
+    if problem is not None:
+        raise MapError(f"{where}: the map image {path} is damaged: {problem}")
     try:
         with Image.open(path) as image:
             image.load()
@@ -321,7 +404,9 @@ def _read_image(path: Path, where: Path) -> tuple[np.ndarray, bool]:
             pixels = np.asarray(image, dtype=np.float64)
             has_alpha = image.mode in ("LA", "RGBA")
     except (OSError, UnidentifiedImageError, ValueError, SyntaxError) as error:
-        raise MapError(f"{where}: cannot read the map image {path} ({error})") from None
+        raise MapError(f"{where}: cannot read the map image {path} ({one_line(error)})") from None
+    except Image.DecompressionBombError as error:
+        raise MapError(f"{where}: the map image {path} is too large ({error})") from None
     if pixels.ndim == 2:
         pixels = pixels[..., None]
     if pixels.shape[0] == 0 or pixels.shape[1] == 0:

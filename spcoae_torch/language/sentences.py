@@ -115,18 +115,13 @@ class SentenceCorpus:
             raise SentenceError(f"{source}: expected an object 'room type -> list of captions'")
         captions: dict[str, list[Caption]] = {}
         for room_type, items in data.items():
+            if not isinstance(room_type, str) or not room_type.strip():
+                raise SentenceError(f"{source}: a room type must be a non-empty name")
             if not isinstance(items, list):
                 raise SentenceError(f"{source}: {room_type!r} must map to a list of captions")
-            out = []
-            for k, item in enumerate(items):
-                text = item.get("caption") if isinstance(item, dict) else None
-                if not isinstance(text, str) or not text.strip():
-                    raise SentenceError(
-                        f"{source}: caption {k} of {room_type!r} has no 'caption' text: {item!r}"
-                    )
-                out.append(Caption(str(room_type), text, item.get("image_id"), item.get("id")))
+            out = [_caption(item, k, room_type, source) for k, item in enumerate(items)]
             if out:
-                captions[str(room_type)] = out
+                captions[room_type] = out
         if not captions:
             raise SentenceError(f"{source}: no captions")
         return cls(captions, source, builtin)
@@ -137,6 +132,24 @@ class SentenceCorpus:
         text = resources.files("spcoae_torch.language").joinpath("data", "builtin_sentences.json")
         data = json.loads(text.read_text(encoding="utf-8"))
         return cls.from_dict(data, "built-in", builtin=True)
+
+
+def _caption(item: Any, k: int, room_type: str, source: str) -> Caption:
+    """Caption ``k`` of ``room_type`` from its JSON value, checked."""
+    text = item.get("caption") if isinstance(item, dict) else None
+    if not isinstance(text, str) or not text.strip():
+        shown = repr(item) if len(repr(item)) <= 80 else repr(item)[:77] + "..."
+        raise SentenceError(
+            f"{source}: caption {k} of {room_type!r} has no 'caption' text: {shown}"
+        )
+    for key in ("image_id", "id"):
+        value = item.get(key)
+        if isinstance(value, bool) or not isinstance(value, int | str | type(None)):
+            raise SentenceError(
+                f"{source}: caption {k} of {room_type!r}: {key!r} must be an integer or a "
+                f"string, got {value!r}"
+            )
+    return Caption(room_type, text, item.get("image_id"), item.get("id"))
 
 
 def load_sentences(root: str | Path | None = None, *, fallback: bool = True) -> SentenceCorpus:
