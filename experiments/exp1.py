@@ -28,7 +28,7 @@ from spcoae_torch.experiments.homes import Home, resolve_homes
 from spcoae_torch.experiments.methods import PAPER_METHODS, Method, parse_methods
 from spcoae_torch.experiments.results import load_results
 from spcoae_torch.experiments.runner import Run, run_all, run_folder, status
-from spcoae_torch.exploration.session import configure
+from spcoae_torch.exploration.config import EnvConfig
 
 #: The paper's trials per home.
 TRIALS = 10
@@ -53,14 +53,13 @@ def plan_exp1(
     for home in homes:
         for method in methods:
             for trial in range(trials):
-                base = dict(particles=particles, pseudo=pseudo)
-                config = configure(
-                    env=home.spec,
-                    mode=mode,
+                config = method.run_config(  # a method's @R= / @J= win
+                    pseudo=pseudo,
+                    particles=particles,
+                    env=EnvConfig(home.spec, mode),
                     steps=steps,
-                    device=device,
+                    filter={"device": device},
                     seed=trial,
-                    **{**base, **method.overrides()},  # a method's @R= / @J= win
                 )
                 folder = run_folder(out, home, method.folder, trial)
                 runs.append(Run(home, method.folder, trial, folder, config))

@@ -25,6 +25,7 @@ measure it with one worker on a quiet machine (the paper used one CPU core).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Sequence
 from pathlib import Path
@@ -44,7 +45,8 @@ from spcoae_torch.experiments.methods import parse_method  # noqa: E402
 from spcoae_torch.experiments.pictures import comparison_figure, representative  # noqa: E402
 from spcoae_torch.experiments.results import RunResult, load_results, mean_std, select, write_csv  # noqa: E402
 from spcoae_torch.experiments.runner import Run, run_all, run_folder, status  # noqa: E402
-from spcoae_torch.exploration.session import configure  # noqa: E402
+from spcoae_torch.exploration.config import EnvConfig  # noqa: E402
+from spcoae_torch.planners import planner_spec  # noqa: E402
 
 #: The paper's patterns: letter -> (R, J).
 PATTERNS: dict[str, tuple[int, int]] = {
@@ -105,20 +107,23 @@ def plan_prelim(
     """Every run: pattern by pattern, trial by trial (seed = trial)."""
     if trials < 1:
         raise UserError(f"--trials must be >= 1, got {trials}")
-    overrides = parse_method(method).overrides()
+    spec = parse_method(method)
+    if "num_pseudo" not in {f.name for f in planner_spec(spec.planner).fields()}:
+        raise UserError(f"--method {method!r}: the patterns set J, which this planner lacks")
     runs = []
     for pattern in patterns:
         R, J = PATTERNS[pattern]
+        # The pattern's R and J win over the method's own @R= / @J=.
+        pattern_method = dataclasses.replace(
+            spec, particles=R, options=(*(o for o in spec.options if o[0] != "num_pseudo"),)
+        )
         for trial in range(trials):
-            config = configure(
-                **overrides,
-                env=home.spec,
-                mode=mode,
-                steps=steps,
-                device=device,
-                seed=trial,
-                particles=R,
+            config = pattern_method.run_config(
                 pseudo=J,
+                env=EnvConfig(home.spec, mode),
+                steps=steps,
+                filter={"device": device},
+                seed=trial,
             )
             runs.append(Run(home, pattern, trial, run_folder(out, home, pattern, trial), config))
     return runs

@@ -18,7 +18,7 @@ import json
 import multiprocessing
 import queue as queue_module
 import warnings
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -27,10 +27,18 @@ from tqdm import tqdm
 
 from spcoae_torch.errors import UserError
 from spcoae_torch.experiments.homes import Home, quiet_environment
+from spcoae_torch.exploration.config import RunConfig
 from spcoae_torch.exploration.run_store import CONFIG, LOG, RunFolder
 
 #: Settings that may differ between a stored run and the plan without making it another run.
-_FREE_KEYS = {"env", "device", "steps", "checkpoint_every", "image_every"}
+_FREE_KEYS = {
+    "env.name",
+    "env.data_root",
+    "filter.device",
+    "steps",
+    "checkpoint_every",
+    "image_every",
+}
 
 _TICK: Callable[[], None] | None = None  # called after every step (progress)
 
@@ -43,7 +51,7 @@ class Run:
     group: str
     trial: int
     folder: Path
-    config: Mapping[str, Any] = field(compare=False)
+    config: RunConfig = field(compare=False)
 
     @property
     def label(self) -> str:
@@ -64,16 +72,17 @@ def status(run: Run) -> str:
     folder = RunFolder(run.folder)
     if not (run.folder / CONFIG).exists():
         return "new"
-    stored = folder.config()
+    stored = RunConfig.from_dict(folder.config()).flat()
+    asked_config = run.config.flat()
     differ = sorted(
-        k for k, v in run.config.items() if k in stored and k not in _FREE_KEYS and stored[k] != v
+        k for k, v in asked_config.items() if k in stored and k not in _FREE_KEYS and stored[k] != v
     )
     if differ:
-        details = ", ".join(f"{k}: stored {stored[k]!r}, asked {run.config[k]!r}" for k in differ)
+        details = ", ".join(f"{k}: stored {stored[k]!r}, asked {asked_config[k]!r}" for k in differ)
         raise UserError(
             f"{run.folder} holds a run with other settings ({details}); use another --out"
         )
-    asked, had = run.config.get("steps"), stored.get("steps")
+    asked, had = run.config.steps, stored.get("steps")
     if asked is not None and (had is None or had > asked):
         raise UserError(
             f"{run.folder} was run with more steps ({had or 'all'}) than asked ({asked}); use "
@@ -84,7 +93,7 @@ def status(run: Run) -> str:
     return "partial"
 
 
-def execute(folder: str, config: dict[str, Any], state: str) -> dict[str, Any]:
+def execute(folder: str, config: RunConfig, state: str) -> dict[str, Any]:
     """Run (``new``) or resume (``partial``) one exploration; returns its summary.
 
     This is what a worker process runs; per-step progress goes to the worker's queue.
@@ -99,20 +108,20 @@ def execute(folder: str, config: dict[str, Any], state: str) -> dict[str, Any]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EnvironmentWarning)  # shown once by the main process
         if state == "partial":
-            steps = config["steps"]
+            steps = config.steps
             if steps is None:  # every candidate: explore's resume needs the number
-                steps = load_environment(config["env"], mode=config["mode"]).n_candidates
+                steps = load_environment(config.env.name, mode=config.env.mode).n_candidates
             summary = explore(
                 folder,
-                {"steps": steps},
                 resume=True,
+                steps=steps,
                 progress=False,
                 tensorboard=False,
                 on_step=on_step,
             )
             stored = RunFolder(folder).config()
-            if stored.get("steps") != config["steps"]:  # extended: record the new length
-                RunFolder(folder).write_json(CONFIG, {**stored, "steps": config["steps"]})
+            if stored.get("steps") != config.steps:  # extended: record the new length
+                RunFolder(folder).write_json(CONFIG, {**stored, "steps": config.steps})
         else:
             summary = explore(
                 folder,
@@ -147,10 +156,10 @@ def expected_steps(runs: Sequence[Run]) -> int:
     sizes: dict[tuple[str, str], int] = {}
     total = 0
     for run in runs:
-        key = (run.home.spec, run.config["mode"])
+        key = (run.home.spec, run.config.env.mode)
         if key not in sizes:
             sizes[key] = quiet_environment(key[0], key[1]).n_candidates
-        cap = run.config.get("steps")
+        cap = run.config.steps
         total += sizes[key] if cap is None else min(cap, sizes[key])
     return total
 
@@ -199,7 +208,7 @@ def run_all(
             for run in todo:
                 bar.set_postfix_str(run.label)
                 try:
-                    summaries[run] = execute(str(run.folder), dict(run.config), states[run])
+                    summaries[run] = execute(str(run.folder), run.config, states[run])
                 except Exception as error:  # noqa: BLE001 - reported with the others
                     failures.append(f"{run.label}: {type(error).__name__}: {error}")
         finally:
@@ -214,8 +223,7 @@ def run_all(
             initargs=(channel, threads),
         ) as pool:
             futures = {
-                pool.submit(execute, str(run.folder), dict(run.config), states[run]): run
-                for run in todo
+                pool.submit(execute, str(run.folder), run.config, states[run]): run for run in todo
             }
             pending = set(futures)
             while pending:

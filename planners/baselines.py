@@ -5,13 +5,15 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
 from typing import Any
 
 import torch
 from torch import Tensor
 
 from spcoae_torch.planners.base import Decision, Planner
-from spcoae_torch.planners.information_gain import InformationGain
+from spcoae_torch.planners.information_gain import InformationGain, InformationGainOptions
+from spcoae_torch.planners.registry import register_planner
 
 
 class Random(Planner):
@@ -52,3 +54,19 @@ class IGMin(Planner):
 
     def _score(self, decision: Decision) -> Tensor:
         return -self.ig._score(decision)
+
+
+@register_planner("random", label="Random", summary="(C) Random: uniform over the allowed", order=4)
+def _random(options: object) -> Random:
+    return Random()
+
+
+@register_planner(
+    "ig-min",
+    options=InformationGainOptions,
+    label="IG min",
+    summary="(E) IG min: the smallest information gain",
+    order=6,
+)
+def _ig_min(options: InformationGainOptions) -> IGMin:
+    return IGMin(**asdict(options))

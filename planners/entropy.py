@@ -56,7 +56,7 @@ distinct slots) and ``k`` is marginalised given ``l`` in closed form, so one upd
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 import torch
@@ -65,6 +65,7 @@ from torch import Tensor
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
 from spcoae_torch.planners.base import MAX_ELEMENTS, Decision, Planner, validate
+from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import (
     PseudoObservationTables,
     draw_categorical,
@@ -397,3 +398,58 @@ def prior_entropy_change(model: SpatialConceptModel, n_ci: Tensor) -> Tensor:
     after = model.prior.entropy((unique[:, None, :] + eye).reshape(-1, L * K, L, K))
     before = model.prior.entropy(unique.reshape(-1, L, K))
     return (after - before.unsqueeze(-1))[inverse].reshape(R, L, K)
+
+
+@dataclass(frozen=True)
+class EntropyOptions:
+    """The options of Algorithm 3 (``entropy``; ``entropy-cost`` adds ``eta``)."""
+
+    num_pseudo: int = option(10, "pseudo-observations J per particle", flag="pseudo", spec="J")
+    per_candidate: int | None = option(
+        None,
+        "draw this many pseudo-observations per candidate from the mixture instead",
+        spec="per_candidate",
+        cli=False,
+    )
+    assignment: str = option(
+        "sample",
+        "the new assignment: sampled (the filter's update), marginal or excluded",
+        spec="assignment",
+        choices=("sample", "marginal", "exclude"),
+        cli=False,
+    )
+    parameters: bool = option(
+        True, "include the expected entropy of Θ (Appendix B.2)", spec="parameters", cli=False
+    )
+    weighting: str = option(
+        "paper",
+        "particle weights ω (paper) or q ∝ ω p(x_a | Z)",
+        choices=("paper", "bayes"),
+        spec="weighting",
+        cli=False,
+    )
+    mode: str = option(
+        "sample",
+        "sample or exact (a sum over the finite support)",
+        spec="mode",
+        choices=("sample", "exact"),
+        cli=False,
+    )
+    normalise: bool = option(False, "drop the factor J", spec="normalise", cli=False)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.num_pseudo, bool) or not isinstance(self.num_pseudo, int):
+            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {self.num_pseudo!r}")
+        if self.num_pseudo < 1:
+            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {self.num_pseudo!r}")
+
+
+@register_planner(
+    "entropy",
+    options=EntropyOptions,
+    label="Algorithm 3",
+    summary="Algorithm 3: the expected posterior entropy (Appendix B.2)",
+    order=2,
+)
+def _entropy(options: EntropyOptions) -> EntropyPlanner:
+    return EntropyPlanner(**asdict(options))

@@ -65,12 +65,14 @@ Pólya word predictive allocates ``[N, U, G]``).
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from typing import Literal
 
 import torch
 from torch import Tensor
 
 from spcoae_torch.planners.base import MAX_ELEMENTS, Decision, Planner
+from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import (
     PseudoObservationTables,
     draw_categorical,
@@ -334,3 +336,56 @@ class InformationGain(Planner):
             per = torch.where(p > 0, p * ratio.mean(-1), torch.zeros_like(p)).sum(-1)
             total = total + (per * outer[:, r0:r1]).sum(-1)
         return total
+
+
+@dataclass(frozen=True)
+class InformationGainOptions:
+    """The options of the IG planners (``ig``, ``ig-min``; ``ig-cost`` adds ``eta``)."""
+
+    form: str = option(
+        "paper",
+        "which IG estimator (docs/planners.md)",
+        flag="ig-form",
+        spec="form",
+        choices=FORMS,
+        positional=True,
+    )
+    num_pseudo: int = option(
+        10, "pseudo-observations J per particle and candidate", flag="pseudo", spec="J"
+    )
+    sampler: str = option(
+        "auto",
+        "how the IG draws pseudo-observations (pooled: J per distinct slot, shared by the "
+        "candidates, for modalities without a finite support such as vision)",
+        flag="ig-sampler",
+        spec="sampler",
+        choices=SAMPLERS,
+    )
+    mode: str = option(
+        "sample",
+        "sample (Algorithm 2's draws) or exact (a sum over the finite support)",
+        flag="ig-mode",
+        spec="mode",
+        choices=("sample", "exact"),
+        cli=False,
+    )
+    normalise: bool = option(
+        False, "divide the IG by J (nats per pseudo-observation)", spec="normalise", cli=False
+    )
+
+    def __post_init__(self) -> None:
+        if isinstance(self.num_pseudo, bool) or not isinstance(self.num_pseudo, int):
+            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {self.num_pseudo!r}")
+        if self.num_pseudo < 1:
+            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {self.num_pseudo!r}")
+
+
+@register_planner(
+    "ig",
+    options=InformationGainOptions,
+    label="SpCoAE",
+    summary="(A) SpCoAE: the information gain of Algorithm 2",
+    order=0,
+)
+def _information_gain(options: InformationGainOptions) -> InformationGain:
+    return InformationGain(**asdict(options))

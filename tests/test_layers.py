@@ -22,7 +22,7 @@ SOURCES = {
     "spcoae_torch.planners": ROOT / "planners",
     "spcoae_torch.experiments": ROOT / "experiments",
 }
-LEAVES = {"errors", "rng", "observation", "paths"}
+LEAVES = {"errors", "rng", "observation", "paths", "settings"}
 
 
 def _modules() -> dict[str, Path]:

@@ -36,7 +36,7 @@ def test_names_give_a_component_and_a_teacher_entry():
         ({"modalities": ["vision:total=x"]}, "total='x' is not a number"),
         ({"modalities": ["vision:pseudo_draws=2.5"]}, "is not an integer"),
         ({"modalities": ["vision:alpha=0"]}, "alpha must be > 0"),
-        ({"ig_sampler": "fast"}, "--ig-sampler must be one of"),
+        ({"ig_sampler": "fast"}, "sampler must be one of auto, component"),
     ],
 )
 def test_bad_options_are_refused(options, message):
@@ -51,12 +51,12 @@ def test_a_modality_takes_its_components_options():
     assert teacher_sources(["vision:total=0.25"]) == {"vision": "features_path"}
     method = parse_method("random+vision:total=0.5")
     assert method.folder == "random+vision_total0.5"
-    assert method.overrides()["modalities"] == ["vision:total=0.5"]
+    assert method.run_config().model.modalities == ("vision:total=0.5",)
 
 
 def test_the_configuration_builds_the_model_and_the_planner():
     config = configure(modalities=["vision"], ig_sampler="pooled", particles=10)
-    assert config["modalities"] == ["vision"]
+    assert config.model.modalities == ("vision",)
     explorer = build_explorer(config, load_environment("default:11"))
     assert [c.name for c in explorer.filter.model.components] == ["position", "words", "vision"]
     assert explorer.planner.planner.sampler == "pooled"
@@ -67,20 +67,17 @@ def test_the_configuration_builds_the_model_and_the_planner():
 def test_methods_carry_modalities_and_the_sampler():
     method = parse_method("ig-cost:bayes+vision@R=300@sampler=pooled")
     assert method == Method(
-        "ig-cost", "bayes", particles=300, sampler="pooled", modalities=("vision",)
+        "ig-cost", (("form", "bayes"), ("sampler", "pooled")), 300, modalities=("vision",)
     )
     assert method.name == "ig-cost:bayes+vision@R=300@sampler=pooled"
     assert parse_method(method.name) == method
     assert method.folder == "ig-cost_bayes+vision_R300_samplerpooled"
     assert method.label == "SpCoAE with travel cost + vision (bayes, R=300, sampler=pooled)"
-    assert method.overrides() == {
-        "planner": "ig-cost",
-        "ig_form": "bayes",
-        "particles": 300,
-        "ig_sampler": "pooled",
-        "modalities": ["vision"],
-    }
-    assert configure(**parse_method("random+vision").overrides())["modalities"] == ["vision"]
+    config = method.run_config()
+    assert (config.planner.name, config.filter.particles) == ("ig-cost", 300)
+    assert (config.planner.options.form, config.planner.options.sampler) == ("bayes", "pooled")
+    assert config.model.modalities == ("vision",)
+    assert parse_method("random+vision").run_config().model.modalities == ("vision",)
 
 
 @pytest.mark.parametrize(
@@ -88,7 +85,7 @@ def test_methods_carry_modalities_and_the_sampler():
     [
         ("ig+sound", "unknown modality 'sound'"),
         ("random+vision+vision", "given twice"),
-        ("random@sampler=pooled", "takes no IG sampler"),
+        ("random@sampler=pooled", "takes no option 'sampler'"),
         ("ig@sampler=fast", "sampler must be one of"),
     ],
 )

@@ -17,114 +17,63 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from spcoae_torch.engine import ParticleFilter
-from spcoae_torch.engine.factory import paper_model
-from spcoae_torch.engine.hyperparams import Hyperparameters
+from spcoae_torch.engine import ParticleFilter, paper_model
 from spcoae_torch.envs import EnvError, Environment, load_environment
 from spcoae_torch.errors import UserError
+from spcoae_torch.exploration.config import RunConfig, configure
 from spcoae_torch.exploration.explorer import Explorer, Step
-from spcoae_torch.exploration.modalities import check_modalities, extra_components, teacher_sources
+from spcoae_torch.exploration.modalities import extra_components, teacher_sources
 from spcoae_torch.exploration.monitor import COLUMNS, TensorBoardMonitor, learned_figure, measure
 from spcoae_torch.exploration.run_store import RunFolder
 from spcoae_torch.observation import Observation
-from spcoae_torch.planners.information_gain import SAMPLERS
-from spcoae_torch.planners.registry import make_planner, planner_options
+from spcoae_torch.paths import set_data_root
 from spcoae_torch.records.metrics import lsr, nms
 
-HYPERPARAMETERS = {
-    "experiment1": Hyperparameters.experiment1,
-    "experiment2": Hyperparameters.experiment2,
-}
 
-#: The configuration of a run and its defaults (the paper's Experiment I settings).
-DEFAULTS: dict[str, Any] = {
-    "env": "default",
-    "mode": "grid",
-    "planner": "ig-cost",
-    "ig_form": "paper",
-    "ig_sampler": "auto",
-    "steps": None,  # None: every candidate once (no revisits) or 100 (revisits)
-    "particles": 1000,
-    "pseudo": 10,
-    "eta": 0.005,
-    "seed": 0,
-    "device": "cpu",
-    "hyper": "experiment1",
-    "revisits": False,
-    "stop_below": None,
-    "patience": 3,
-    "checkpoint_every": 1,
-    "image_every": 5,
-    "pseudo_length": 1,
-    "resampling": "multinomial",
-    "modalities": [],  # optional modalities beside position + words (exploration.modalities)
-}
+def as_config(config: RunConfig | Mapping[str, Any] | None) -> RunConfig:
+    """``config`` as a :class:`RunConfig`: itself, or built from the flags' short names
+    (``{"particles": 300, "ig_form": "bayes"}``, :func:`configure`); ``None``: the defaults."""
+    if config is None:
+        return RunConfig()
+    if isinstance(config, RunConfig):
+        return config
+    return configure(**config)
 
 
-def configure(**overrides: Any) -> dict[str, Any]:
-    """A full configuration: :data:`DEFAULTS` with ``overrides`` (unknown keys refused)."""
-    unknown = sorted(set(overrides) - set(DEFAULTS))
-    if unknown:
-        raise UserError(f"unknown run options {unknown}; known: {sorted(DEFAULTS)}")
-    config = {**DEFAULTS, **{k: v for k, v in overrides.items() if v is not None}}
-    for key in ("particles", "pseudo"):
-        if not isinstance(config[key], int) or config[key] < 1:
-            raise UserError(f"--{key} must be a positive integer, got {config[key]!r}")
-    if config["steps"] is not None and (
-        not isinstance(config["steps"], int) or config["steps"] < 1
-    ):
-        raise UserError(f"--steps must be a positive integer, got {config['steps']!r}")
-    if config["eta"] < 0:
-        raise UserError(f"--eta must be >= 0, got {config['eta']}")
-    config["modalities"] = check_modalities(config["modalities"])
-    if config["ig_sampler"] not in SAMPLERS:
-        raise UserError(f"--ig-sampler must be one of {', '.join(SAMPLERS)}")
-    if config["hyper"] not in HYPERPARAMETERS:
-        raise UserError(f"--hyper must be one of {sorted(HYPERPARAMETERS)}")
-    if config["device"].startswith("cuda") and not torch.cuda.is_available():
-        raise UserError("--device cuda: no CUDA device is available here")
-    return config
+def load_run_environment(config: RunConfig) -> Environment:
+    """The environment of ``config`` (with its data root, if it names one)."""
+    if config.env.data_root is not None:
+        set_data_root(config.env.data_root)
+    return load_environment(config.env.name, mode=config.env.mode)
 
 
-def build_explorer(config: Mapping[str, Any], env: Environment | None = None) -> Explorer:
+def build_explorer(config: RunConfig, env: Environment | None = None) -> Explorer:
     """The explorer a configuration describes (environment loaded unless given)."""
     if env is None:
-        env = load_environment(config["env"], mode=config["mode"])
-    hyper = dataclasses.replace(HYPERPARAMETERS[config["hyper"]](), R=config["particles"])
+        env = load_run_environment(config)
+    hyper = config.hyperparameters()
     model = paper_model(
         hyper,
-        pseudo_length=config["pseudo_length"],
-        extra=extra_components(config.get("modalities", [])),
+        pseudo_length=config.model.pseudo_length,
+        extra=extra_components(config.model.modalities),
     )
     pf = ParticleFilter(
         model,
         hyper.R,
-        device=config["device"],
-        seed=config["seed"],
-        resampling=config["resampling"],
-        dtype=torch.float64 if config["device"] == "cpu" else torch.float32,
+        device=config.filter.device,
+        seed=config.seed,
+        resampling=config.filter.resampling,
+        ess_threshold=config.filter.ess_threshold,
+        dtype=torch.float64 if config.filter.device == "cpu" else torch.float32,
     )
-    options = {
-        "num_pseudo": config["pseudo"],
-        "form": config["ig_form"],
-        "sampler": config.get("ig_sampler", "auto"),
-        "eta": config["eta"],
-    }
-    try:
-        accepted = planner_options(config["planner"])
-        planner = make_planner(
-            config["planner"], **{k: v for k, v in options.items() if k in accepted}
-        )
-    except ValueError as error:
-        raise UserError(str(error)) from None
     return Explorer(
         pf,
-        planner,
+        config.planner.build(),
         env,
-        revisits=config["revisits"],
-        stop_below=config["stop_below"],
-        patience=config["patience"],
-        seed=config["seed"] + 1,
+        revisits=config.revisits,
+        stop_below=config.stop_below,
+        patience=config.patience,
+        seed=config.seed + 1,
     )
 
 
@@ -136,7 +85,7 @@ def restore_explorer(out: str | Path, env: Environment | None = None) -> Explore
         FileNotFoundError: the folder has no checkpoint.
     """
     folder = RunFolder(out)
-    explorer = build_explorer(folder.config(), env)
+    explorer = build_explorer(RunConfig.from_dict(folder.config()), env)
     checkpoint = folder.load_checkpoint()
     if checkpoint is None:
         raise FileNotFoundError(folder.path / "checkpoint.pt")
@@ -144,14 +93,15 @@ def restore_explorer(out: str | Path, env: Environment | None = None) -> Explore
     return explorer
 
 
-def total_steps(config: Mapping[str, Any], explorer: Explorer) -> int:
-    if config["steps"] is not None:
-        return int(config["steps"])
-    return 100 if config["revisits"] else explorer.env.n_candidates
+def total_steps(config: RunConfig, explorer: Explorer) -> int:
+    """The run's length: ``steps``, or every candidate once (100 steps with revisits)."""
+    if config.steps is not None:
+        return config.steps
+    return 100 if config.revisits else explorer.env.n_candidates
 
 
 def summarise(
-    rows: list[dict[str, float]], config: Mapping[str, Any], explorer: Explorer
+    rows: list[dict[str, float]], config: RunConfig, explorer: Explorer
 ) -> dict[str, Any]:
     """``summary.json``: the final metrics, NMS and LSR, travel and time per step."""
     last = rows[-1] if rows else {}
@@ -170,11 +120,11 @@ def summarise(
         "travel_m_per_step": explorer.state.travel_m / steps if steps else 0.0,
         "travel_cells": explorer.state.travel_cells,
         "seconds_per_step": float(np.mean(seconds)) if seconds else 0.0,
-        "planner": config["planner"],
-        "ig_form": config["ig_form"],
-        "ig_sampler": config.get("ig_sampler", "auto"),
-        "modalities": list(config.get("modalities", [])),
-        "seed": config["seed"],
+        "planner": config.planner.name,
+        "ig_form": getattr(config.planner.options, "form", None),
+        "ig_sampler": getattr(config.planner.options, "sampler", None),
+        "modalities": list(config.model.modalities),
+        "seed": config.seed,
         "env": explorer.env.name,
         "candidates": explorer.env.n_candidates,
         "stopped_by_ig": explorer.should_stop(),
@@ -184,7 +134,7 @@ def summarise(
 
 def explore(
     out: str | Path,
-    config: Mapping[str, Any] | None = None,
+    config: RunConfig | Mapping[str, Any] | None = None,
     *,
     resume: bool = False,
     overwrite: bool = False,
@@ -193,13 +143,22 @@ def explore(
     progress: bool = True,
     tensorboard: bool = True,
     on_step: Callable[[Explorer, Step, dict[str, float]], None] | None = None,
+    steps: int | None = None,
+    switch_teacher: str | None = None,
 ) -> dict[str, Any]:
     """Run (or resume) an exploration into the folder ``out``; returns the summary.
 
-    ``teacher`` makes the teacher from the environment (default: ``env.teacher()``, the
-    ground-truth words, with the values of the configuration's ``modalities``);
-    ``on_step(explorer, step, row)`` is called after every step (replayed ones too) with its
-    row of metrics. Every observation is logged before it is learned and a checkpoint is
+    ``config`` is a :class:`RunConfig` (or the flags' short names, :func:`as_config`); on
+    resume it is read from ``out`` and only ``steps`` (a longer run; also accepted as
+    ``config={"steps": T}``) and ``switch_teacher``
+    (``"simulated"`` or ``"prompt"``: who answers from now on, recorded in ``config.json``)
+    may change. ``teacher`` makes the teacher from the environment (default: the
+    configuration's ``teacher``: the ground-truth words with the values of its modalities, or
+    a person at the prompt); ``on_step(explorer, step, row)`` is called after every step
+    (replayed ones too) with its row of metrics.
+
+    Every input is checked before anything is written: a run that cannot start leaves no
+    folder behind. Every observation is logged before it is learned and a checkpoint is
     written every ``checkpoint_every`` steps. On resume, the checkpoint is loaded and the
     logged observations after it are replayed (the decisions are recomputed and checked
     against the log, so the teacher is never asked twice), which gives exactly the
@@ -207,22 +166,45 @@ def explore(
     """
     folder = RunFolder(out)
     if resume:
-        stored = folder.config()
-        config = {
-            **stored,
-            **{k: v for k, v in (config or {}).items() if k == "steps" and v is not None},
-        }
+        if config is not None:
+            other = sorted(set(config) - {"steps"}) if isinstance(config, Mapping) else [config]
+            if other:
+                raise UserError(
+                    f"a resumed run keeps its stored settings; only steps may change, not {other}"
+                )
+            steps = config.get("steps") if steps is None else steps
+        config = RunConfig.from_dict(folder.config())
+        changes: dict[str, Any] = {}
+        if steps is not None:
+            changes["steps"] = steps
+        if switch_teacher is not None:
+            changes["teacher"] = switch_teacher
+        if changes:
+            try:
+                config = dataclasses.replace(config, **changes)
+            except ValueError as error:
+                raise UserError(str(error)) from None
     else:
-        config = configure(**(config or {}))
-        folder.create(config, overwrite=overwrite)
+        config = as_config(config)
+        if steps is not None:
+            config = dataclasses.replace(config, steps=steps)
     explorer = build_explorer(config, env)
     if teacher is not None:
         teacher = teacher(explorer.env)
+    elif config.teacher == "prompt":
+        from spcoae_torch.exploration.interactive import PromptTeacher
+
+        teacher = PromptTeacher(explorer.env)
     else:
         try:
-            teacher = explorer.env.teacher(include=teacher_sources(config.get("modalities", [])))
+            teacher = explorer.env.teacher(include=teacher_sources(config.model.modalities))
         except EnvError as error:
             raise UserError(f"--modality: {error}") from None
+    if resume:
+        if changes:
+            folder.write_json("config.json", config.to_dict())
+    else:
+        folder.create(config.to_dict(), overwrite=overwrite)
     rows: list[dict[str, float]] = []
     checkpoint = folder.load_checkpoint() if resume else None
     if checkpoint is not None:
@@ -244,7 +226,7 @@ def explore(
     folder.truncate_log(len(log))
     monitor = (
         TensorBoardMonitor(
-            folder.path / "tensorboard", config["image_every"], purge_step=explorer.state.steps + 1
+            folder.path / "tensorboard", config.image_every, purge_step=explorer.state.steps + 1
         )
         if tensorboard
         else None
@@ -255,7 +237,7 @@ def explore(
         initial=explorer.state.steps,
         disable=not progress,
         unit="step",
-        desc=f"{config['planner']} on {explorer.env.name}",
+        desc=f"{config.planner.name} on {explorer.env.name}",
     )
 
     def save() -> None:
@@ -272,7 +254,7 @@ def explore(
             monitor.record(explorer, step, row)
         if on_step is not None:
             on_step(explorer, step, row)
-        if step.number % config["checkpoint_every"] == 0:
+        if step.number % config.checkpoint_every == 0:
             save()
         bar.update(1)
         bar.set_postfix(ARI_C=f"{row['ari_C_padded']:.2f}", travel=f"{row['cumulative_m']:.0f}m")
@@ -316,13 +298,13 @@ def explore(
     folder.write_csv("steps.csv", rows, COLUMNS)
     folder.write_json("summary.json", summary)
     figure = learned_figure(
-        explorer, f"{explorer.env.name}, {config['planner']}, step {explorer.state.steps}"
+        explorer, f"{explorer.env.name}, {config.planner.name}, step {explorer.state.steps}"
     )
     figure.savefig(folder.path / "final.png", dpi=110)
     plt.close(figure)
     if monitor is not None:
         monitor.finish(
-            {k: v for k, v in config.items() if v is not None},
+            {k: v for k, v in config.flat().items() if v is not None},
             {k: v for k, v in summary.items() if isinstance(v, int | float)},
         )
     return summary

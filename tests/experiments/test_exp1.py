@@ -192,13 +192,17 @@ def test_methods_name_a_planner_a_form_and_overrides():
     assert parse_method("ig") == Method("ig")
     assert parse_method("ig:paper").name == "ig"
     method = parse_method("ig-cost:bayes@R=100@eta=0.01")
-    assert method == Method("ig-cost", "bayes", particles=100, eta=0.01)
+    assert method == Method("ig-cost", (("form", "bayes"), ("eta", 0.01)), particles=100)
     assert method.name == "ig-cost:bayes@R=100@eta=0.01"
     assert method.folder == "ig-cost_bayes_R100_eta0.01"
-    assert method.overrides() == {
-        "planner": "ig-cost",
-        "ig_form": "bayes",
-        "particles": 100,
+    config = method.run_config(pseudo=7)
+    assert (config.planner.name, config.filter.particles) == ("ig-cost", 100)
+    assert config.planner.values() == {
+        "form": "bayes",
+        "num_pseudo": 7,  # the experiment's J where the method sets none
+        "sampler": "auto",
+        "mode": "sample",
+        "normalise": False,
         "eta": 0.01,
     }
     assert parse_method("entropy@R=100").label == "Algorithm 3 (R=100)"
@@ -216,12 +220,13 @@ def test_methods_name_a_planner_a_form_and_overrides():
     "text, message",
     [
         ("foo", "unknown planner"),
-        ("ig:fast", "IG form"),
-        ("random:bayes", "takes no IG form"),
-        ("entropy:conditional", "takes no IG form"),
-        ("nearest@eta=0.1", "takes no travel-cost eta"),
+        ("ig:fast", "form must be one of paper, conditional, bayes"),
+        ("random:bayes", "takes no :bayes"),
+        ("entropy:conditional", "takes no :conditional"),
+        ("nearest@eta=0.1", "takes no option 'eta'"),
         ("ig@R=0", "must be"),
-        ("ig@Q=3", "unknown option"),
+        ("ig@J=0", "must be an int >= 1"),
+        ("ig@Q=3", "takes no option 'Q'; it takes R, form, J, sampler"),
         ("ig@R=x", "not a number"),
     ],
 )
@@ -316,4 +321,4 @@ def test_a_method_particle_override_wins(tmp_path):
         trials=1,
         particles=1000,
     )
-    assert [r.config["particles"] for r in runs] == [100, 1000]
+    assert [r.config.filter.particles for r in runs] == [100, 1000]

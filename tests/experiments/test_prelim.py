@@ -46,8 +46,10 @@ def test_every_output_is_written(mini):
         for trial in (0, 1):
             run = out / "runs" / "default-11" / pattern / f"trial{trial}"
             config = json.loads((run / "config.json").read_text())
-            assert (config["particles"], config["pseudo"]) == PATTERNS[pattern]
-            assert config["seed"] == trial and config["planner"] == "ig"
+            assert (config["filter"]["particles"], config["planner"]["num_pseudo"]) == (
+                PATTERNS[pattern]
+            )
+            assert config["seed"] == trial and config["planner"]["name"] == "ig"
             assert json.loads((run / "summary.json").read_text())["steps"] == 5
 
 

@@ -8,7 +8,6 @@ import torch
 from planner_reference import CANDIDATES, DTYPE, OBSERVATIONS, filtered_state, tiny_model
 
 from spcoae_torch.planners import (
-    PLANNERS,
     EntropyPlanner,
     IGMin,
     InformationGain,
@@ -16,6 +15,7 @@ from spcoae_torch.planners import (
     TravelCost,
     WithTravelCost,
     make_planner,
+    planner_names,
     select,
 )
 
@@ -122,16 +122,7 @@ def test_ig_min_is_minus_ig(setting):
 
 # -- registry ------------------------------------------------------------------------------------
 def test_every_name_builds_and_scores(setting):
-    assert PLANNERS == [
-        "ig",
-        "ig-cost",
-        "entropy",
-        "entropy-cost",
-        "random",
-        "nearest",
-        "ig-min",
-    ]
-    for name in PLANNERS:
+    for name in planner_names():
         options = {"num_pseudo": 2} if name.startswith(("ig", "entropy")) else {}
         utilities = scores(make_planner(name, **options), setting)
         assert utilities.shape == (5,) and not torch.isnan(utilities).any(), name
