@@ -14,8 +14,8 @@ from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.engine.factory import paper_model
 from spcoae_torch.envs import load_environment
 from spcoae_torch.errors import UserError
+from spcoae_torch.exploration.collectors import columns_of, default_collectors
 from spcoae_torch.exploration.explorer import ExplorationOver, Explorer
-from spcoae_torch.exploration.monitor import COLUMNS
 from spcoae_torch.exploration.run_store import LOG
 from spcoae_torch.exploration.session import explore
 from spcoae_torch.planners.registry import make_planner
@@ -117,7 +117,7 @@ def test_outputs_of_a_run(tmp_path):
     assert keys <= set(json.loads((out / "summary.json").read_text()))
     assert summary["steps"] == 6
     rows = list(csv.DictReader(open(out / "steps.csv")))
-    assert len(rows) == 6 and list(rows[0]) == COLUMNS
+    assert len(rows) == 6 and list(rows[0]) == columns_of(default_collectors())
     assert all(float(r["ig_max"]) >= float(r["ig_min"]) for r in rows)
     log = [json.loads(line) for line in open(out / LOG)]
     assert [r["step"] for r in log] == [1, 2, 3, 4, 5, 6]

@@ -93,11 +93,12 @@ def run(args: argparse.Namespace) -> int:
         "travel_cells_per_step",
         "seconds_per_step",
     )
-    print(
-        f"{out}: "
-        + ", ".join(
-            f"{k}={summary[k]:.3g}" if isinstance(summary[k], float) else f"{k}={summary[k]}"
-            for k in keys
-        )
+    shown = [k for k in keys if k in summary]  # no ARI without a ground truth
+    line = ", ".join(
+        f"{k}={summary[k]:.3g}" if isinstance(summary[k], float) else f"{k}={summary[k]}"
+        for k in shown
     )
+    if summary.get("ground_truth") is not True:
+        line += f" (ground truth: {summary['ground_truth']})"
+    print(f"{out}: {line}")
     return 0

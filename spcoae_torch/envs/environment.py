@@ -50,6 +50,8 @@ class Environment:
             part of the map that holds the most candidates (usually the first candidate).
         extras: other per-candidate values, name -> ``[A]`` sequence (e.g. ``features_path``).
         info: a free-form record of the source and of what was left out.
+        ground_truth: whether ``place_of`` is a ground truth to score learning against
+            (``False`` for a map without labels: one place where nothing is said).
     """
 
     name: str
@@ -61,6 +63,7 @@ class Environment:
     start: np.ndarray | None = None
     extras: dict[str, list[Any]] = field(default_factory=dict)
     info: dict[str, Any] = field(default_factory=dict)
+    ground_truth: bool = True
 
     def __post_init__(self) -> None:
         self.candidates = np.asarray(self.candidates, dtype=np.float64).reshape(-1, 2)

@@ -67,6 +67,7 @@ def load_ros_environment(
             words=[[] for _ in candidates],
             start=start,
             info=info,
+            ground_truth=False,
         )
     places = load_labels(labels, occupancy)
     info["labels"] = str(labels)

@@ -12,6 +12,7 @@ positions under the name of the model's position component (``given``).
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -20,12 +21,17 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine import ParticleFilter, StepResult
 from spcoae_torch.envs import Environment
+from spcoae_torch.envs.travel import snap_to_free
 
 
 class ExplorationOver(Exception):
     """Raised by :meth:`Explorer.ask` when no allowed candidate is left."""
+
+
+class PoseWarning(UserWarning):
+    """The position a robot reported was off the free space and was snapped to it."""
 
 
 @dataclass(frozen=True)
@@ -63,12 +69,14 @@ class Decision:
 
 @dataclass(frozen=True)
 class Step:
-    """One completed step: the decision and what the update did."""
+    """One completed step: the decision, the observation and what the update did
+    (``update``: the filter's log-evidence increment and ESS before resampling)."""
 
     number: int
     decision: Decision
     observation: Mapping[str, Any]
     seconds_update: float
+    update: StepResult
 
 
 @dataclass
@@ -187,13 +195,19 @@ class Explorer:
     def tell(self, observation: Mapping[str, Any], decision: Decision | None = None) -> Step:
         """Learn ``observation`` heard at ``decision`` (default: the last :meth:`ask`).
 
-        Bad input raises ``ValueError`` and changes nothing (the robot has not moved).
+        The robot's pose is then the position it reports in the observation (under the
+        ``given`` component's name; a real robot stops short or is pushed aside), snapped to
+        the nearest free cell with a :class:`PoseWarning` when it is off the free space; the
+        next decision's travel costs start there. Without a reported position the robot is
+        at the destination. Bad input raises ``ValueError`` and changes nothing (the robot
+        has not moved).
         """
         decision = decision or self._pending
         if decision is None:
             raise ValueError("tell() needs a decision: call ask() first")
+        pose = self._reported_pose(observation, decision)
         start = time.perf_counter()
-        self.filter.update(observation)
+        update = self.filter.update(observation)
         seconds = time.perf_counter() - start
         s = self.state
         s.steps += 1
@@ -201,13 +215,39 @@ class Explorer:
         s.history.append(decision.index)
         s.travel_cells += decision.travel_cells
         s.travel_m += decision.travel_m
-        s.position = decision.position.copy()
+        s.position = pose
         s.path.extend(decision.path[1:].tolist())
         best = decision.max_information_gain
         if self.stop_below is not None and best is not None:
             s.low_ig_streak = s.low_ig_streak + 1 if best < self.stop_below else 0
         self._pending = None
-        return Step(s.steps, decision, observation, seconds)
+        return Step(s.steps, decision, observation, seconds, update)
+
+    def _reported_pose(self, observation: Mapping[str, Any], decision: Decision) -> np.ndarray:
+        """Where the robot is after ``decision``: the reported position, on free space."""
+        reported = observation.get(self.given) if isinstance(observation, Mapping) else None
+        if reported is None:
+            return decision.position.copy()
+        try:
+            xy = np.asarray(reported, dtype=np.float64).reshape(2)
+        except (TypeError, ValueError) as error:
+            raise ValueError(
+                f"{self.given}: the reported position {reported!r} is not a 2-D point"
+            ) from error
+        if not np.isfinite(xy).all():
+            raise ValueError(f"{self.given}: the reported position {reported!r} is not finite")
+        if bool(self.env.map.is_free(xy[None])[0]):
+            return xy
+        snapped, moved = snap_to_free(self.env.map, xy[None])
+        if moved[0]:
+            warnings.warn(
+                f"the reported position ({xy[0]:.2f}, {xy[1]:.2f}) is off the free space: the "
+                f"robot is taken to be at the nearest free cell ({snapped[0, 0]:.2f}, "
+                f"{snapped[0, 1]:.2f})",
+                PoseWarning,
+                stacklevel=3,
+            )
+        return snapped[0].copy()
 
     def run(
         self,

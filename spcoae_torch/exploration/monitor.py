@@ -1,9 +1,9 @@
-"""Per-step measurements of an exploration, and their TensorBoard log.
+"""Pictures of what was learned, and the TensorBoard log of a run.
 
-:func:`measure` turns a finished :class:`~spcoae_torch.exploration.explorer.Step` into one row of
-numbers (the columns of ``steps.csv``); :class:`TensorBoardMonitor` writes each row as scalars,
-the IG over candidates as a histogram, and every few steps a picture of the map and the top-5
-words of each position distribution by PMI.
+:class:`TensorBoardMonitor` writes each row of ``steps.csv``
+(:mod:`spcoae_torch.exploration.collectors`) as scalars, the IG over candidates as a histogram,
+and every few steps a picture of the map and the top-5 words of each position distribution by
+PMI.
 """
 
 from __future__ import annotations
@@ -19,73 +19,8 @@ import torch
 from spcoae_torch.exploration.explorer import Explorer, Step
 from spcoae_torch.language.pmi import top_words
 from spcoae_torch.models.bag_of_words import BagOfWords
-from spcoae_torch.records.evaluation import learning_scores, padded_assignments
+from spcoae_torch.records.evaluation import padded_assignments
 from spcoae_torch.records.figures import draw_learned
-
-COLUMNS = [
-    "step",
-    "candidate",
-    "x",
-    "y",
-    "ari_C",
-    "ari_i",
-    "ari_C_padded",
-    "ari_i_padded",
-    "travel_cells",
-    "travel_m",
-    "cumulative_cells",
-    "cumulative_m",
-    "ig_max",
-    "ig_min",
-    "ig_mean",
-    "ig_std",
-    "ess",
-    "concepts_used",
-    "positions_used",
-    "seconds_decision",
-    "seconds_update",
-    "log_evidence",
-]
-
-
-def measure(explorer: Explorer, step: Step) -> dict[str, float]:
-    """Every metric of one step (the columns of :data:`COLUMNS`)."""
-    pf, d = explorer.filter, step.decision
-    weights = pf.weights()
-    observed = [int(a) for a in explorer.history]
-    row: dict[str, Any] = {
-        "step": step.number,
-        "candidate": d.index,
-        "x": float(d.position[0]),
-        "y": float(d.position[1]),
-        **learning_scores(
-            pf.model, pf.state, weights, explorer.given_candidates, explorer.env.place_of, observed
-        ),
-        "travel_cells": d.travel_cells,
-        "travel_m": d.travel_m,
-        "cumulative_cells": explorer.state.travel_cells,
-        "cumulative_m": explorer.state.travel_m,
-    }
-    if d.information_gain is not None:
-        ig = d.information_gain[torch.as_tensor(d.allowed)].double()
-        row.update(
-            ig_max=float(ig.max()),
-            ig_min=float(ig.min()),
-            ig_mean=float(ig.mean()),
-            ig_std=float(ig.std()) if ig.numel() > 1 else 0.0,
-        )
-    else:
-        row.update(ig_max=np.nan, ig_min=np.nan, ig_mean=np.nan, ig_std=np.nan)
-    occupied = pf.occupied()
-    row.update(
-        ess=pf.effective_sample_size(),
-        concepts_used=float((weights * occupied["concepts"].to(weights)).sum()),
-        positions_used=float((weights * occupied["positions"].to(weights)).sum()),
-        seconds_decision=d.seconds,
-        seconds_update=step.seconds_update,
-        log_evidence=pf.log_evidence,
-    )
-    return row
 
 
 @dataclass
@@ -204,6 +139,11 @@ class TensorBoardMonitor:
             ]
             if lines:
                 self.writer.add_text("words/pmi", "\n".join(lines), n)
+        self.writer.flush()
+
+    def note(self, tag: str, text: str) -> None:
+        """A line of text about the run (e.g. that it has no ground truth to score)."""
+        self.writer.add_text(tag, text, 0)
         self.writer.flush()
 
     def finish(self, hparams: dict[str, Any], final: dict[str, float]) -> None:

@@ -20,10 +20,11 @@ from tqdm import tqdm
 from spcoae_torch.engine import ParticleFilter, paper_model
 from spcoae_torch.envs import EnvError, Environment, load_environment
 from spcoae_torch.errors import UserError
+from spcoae_torch.exploration.collectors import columns_of, default_collectors, measure
 from spcoae_torch.exploration.config import RunConfig, configure
 from spcoae_torch.exploration.explorer import Explorer, Step
 from spcoae_torch.exploration.modalities import extra_components, teacher_sources
-from spcoae_torch.exploration.monitor import COLUMNS, TensorBoardMonitor, learned_figure, measure
+from spcoae_torch.exploration.monitor import TensorBoardMonitor, learned_figure
 from spcoae_torch.exploration.run_store import RunFolder
 from spcoae_torch.observation import Observation
 from spcoae_torch.paths import set_data_root
@@ -100,22 +101,47 @@ def total_steps(config: RunConfig, explorer: Explorer) -> int:
     return 100 if config.revisits else explorer.env.n_candidates
 
 
+#: What the records say instead of scores when a run has no ground truth.
+NO_GROUND_TRUTH = (
+    "none: the map has no labels or a person answered, so no ARI, NMS or LSR is computed"
+)
+
+
+def has_ground_truth(
+    config: RunConfig, explorer: Explorer, rows: list[dict[str, float]] | None = None
+) -> bool:
+    """Whether learning can be scored: the environment's places are a ground truth and the
+    simulated teacher said their words at every step so far (``rows``; a person's answers are
+    not scored, nor is a run a person answered in part)."""
+    scored_so_far = all("ari_C" in r for r in rows or [])
+    return explorer.env.ground_truth and config.teacher == "simulated" and scored_so_far
+
+
 def summarise(
     rows: list[dict[str, float]], config: RunConfig, explorer: Explorer
 ) -> dict[str, Any]:
-    """``summary.json``: the final metrics, NMS and LSR, travel and time per step."""
+    """``summary.json``: the final metrics, NMS and LSR (when the run has a ground truth),
+    travel and time per step."""
     last = rows[-1] if rows else {}
     steps = len(rows)
     seconds = [r["seconds_decision"] + r["seconds_update"] for r in rows]
+    truth = has_ground_truth(config, explorer, rows)
+    scores: dict[str, Any] = {}
+    if truth:
+        scores = {
+            **{
+                k: last.get(k, float("nan"))
+                for k in ("ari_C", "ari_i", "ari_C_padded", "ari_i_padded")
+            },
+            "nms_C": nms([r["ari_C_padded"] for r in rows]),
+            "nms_i": nms([r["ari_i_padded"] for r in rows]),
+            "lsr_C": lsr([r["ari_C_padded"] for r in rows]),
+            "lsr_i": lsr([r["ari_i_padded"] for r in rows]),
+        }
     summary = {
         "steps": steps,
-        **{
-            k: last.get(k, float("nan")) for k in ("ari_C", "ari_i", "ari_C_padded", "ari_i_padded")
-        },
-        "nms_C": nms([r["ari_C_padded"] for r in rows]),
-        "nms_i": nms([r["ari_i_padded"] for r in rows]),
-        "lsr_C": lsr([r["ari_C_padded"] for r in rows]),
-        "lsr_i": lsr([r["ari_i_padded"] for r in rows]),
+        **scores,
+        "ground_truth": truth if truth else NO_GROUND_TRUTH,
         "travel_cells_per_step": explorer.state.travel_cells / steps if steps else 0.0,
         "travel_m_per_step": explorer.state.travel_m / steps if steps else 0.0,
         "travel_cells": explorer.state.travel_cells,
@@ -217,6 +243,7 @@ def explore(
             raise UserError(
                 f"{folder.path / 'checkpoint.pt'} does not fit this run: {error}"
             ) from None
+    collectors = default_collectors(ground_truth=has_ground_truth(config, explorer, rows))
     log = folder.observations()
     if len(log) < explorer.state.steps:
         raise UserError(
@@ -231,6 +258,8 @@ def explore(
         if tensorboard
         else None
     )
+    if monitor is not None and not has_ground_truth(config, explorer, rows):
+        monitor.note("run/ground_truth", NO_GROUND_TRUTH)
     T = total_steps(config, explorer)
     bar = tqdm(
         total=T,
@@ -248,7 +277,7 @@ def explore(
 
     def learn(decision, observation) -> None:
         step = explorer.tell(observation, decision)
-        row = measure(explorer, step)
+        row = measure(explorer, step, collectors)
         rows.append(row)
         if monitor is not None:
             monitor.record(explorer, step, row)
@@ -257,7 +286,12 @@ def explore(
         if step.number % config.checkpoint_every == 0:
             save()
         bar.update(1)
-        bar.set_postfix(ARI_C=f"{row['ari_C_padded']:.2f}", travel=f"{row['cumulative_m']:.0f}m")
+        if "ari_C_padded" in row:
+            bar.set_postfix(
+                ARI_C=f"{row['ari_C_padded']:.2f}", travel=f"{row['cumulative_m']:.0f}m"
+            )
+        else:
+            bar.set_postfix(travel=f"{row['cumulative_m']:.0f}m")
 
     for record in log[explorer.state.steps :]:  # logged but not in the checkpoint: replay
         decision = explorer.ask()
@@ -295,7 +329,7 @@ def explore(
     bar.close()
     save()
     summary = summarise(rows, config, explorer)
-    folder.write_csv("steps.csv", rows, COLUMNS)
+    folder.write_csv("steps.csv", rows, columns_of(collectors))
     folder.write_json("summary.json", summary)
     figure = learned_figure(
         explorer, f"{explorer.env.name}, {config.planner.name}, step {explorer.state.steps}"
