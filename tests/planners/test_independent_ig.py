@@ -1,0 +1,176 @@
+"""The IG planner's exact mode against tests/planners/independent_ig.py (numpy/scipy only).
+
+The state is built by the project's filter, then exported to plain arrays (each particle's
+assignment history, the weights, the observed positions and bags) and handed to the
+independent reference, which recomputes the Student-t and word predictives and the IG of each
+candidate from the paper's equations. tests/planners/planner_reference.py checks the planner's
+tables against the project's own model terms; this checks the IG formulas themselves, and the
+prior and predictives under them, against code that shares nothing with the project.
+
+Two states: (L, K) = (2, 3) never resampled (unequal weights, so every ω, q and u is tested)
+and (3, 2) resampled every step; m0 != 0 and a correlated V0. float64, rtol 1e-9.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from independent_ig import Hyper, information_gain, log_joint_predictive
+
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.concept_prior import ConceptPrior
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.models.gaussian_position import GaussianPosition
+from spcoae_torch.planners import make_planner
+
+FORMS = ["paper", "conditional", "bayes"]
+VOCABULARY = ["kitchen", "bedroom", "toilet", "sofa"]
+OBSERVATIONS = [
+    {"position": [-1.0, 0.2], "words": ["kitchen"]},
+    {"position": [1.2, 0.1], "words": ["bedroom", "sofa"]},
+    {"position": [-0.8, 0.5], "words": ["kitchen"]},
+    {"position": [1.0, -0.4], "words": ["toilet"]},
+    {"position": [0.2, 1.3], "words": ["bedroom"]},
+]
+CANDIDATES = np.array([[-1.0, 0.1], [1.1, 0.0], [0.0, 1.0], [0.3, -1.2], [3.0, 3.0]])
+H = dict(alpha=1.3, gamma=0.4, beta=0.2, m0=[0.5, -0.3], kappa0=0.2, V0=[[1.2, 0.3], [0.3, 0.9]])
+NU0 = 4.5
+
+
+def utilities_of(result) -> torch.Tensor:
+    """The utilities ``[A]`` of ``Planner.score``: a tensor, or a result object holding them
+    as ``.utilities`` (the planners' result type is being refactored)."""
+    return getattr(result, "utilities", result)
+
+
+def build(L: int, K: int) -> SpatialConceptModel:
+    return SpatialConceptModel(
+        [
+            GaussianPosition(m0=H["m0"], kappa0=H["kappa0"], V0=H["V0"], nu0=NU0),
+            BagOfWords(H["beta"], vocabulary=VOCABULARY, pseudo_length=1),
+        ],
+        ConceptPrior(alpha=H["alpha"], gamma=H["gamma"], L=L, K=K),
+    )
+
+
+STATES = {
+    "L2-K3-weighted": dict(L=2, K=3, ess_threshold=1e-12),
+    "L3-K2-resampled": dict(L=3, K=2, ess_threshold=None),
+}
+
+
+@pytest.fixture(scope="module", params=sorted(STATES))
+def setting(request):
+    spec = STATES[request.param]
+    model = build(spec["L"], spec["K"])
+    pf = ParticleFilter(
+        model, 40, seed=11, dtype=torch.float64, ess_threshold=spec["ess_threshold"]
+    )
+    for observation in OBSERVATIONS:
+        pf.update(observation)
+    exported = dict(
+        weights=pf.weights().numpy(),
+        concepts=pf.state.concepts.numpy(),
+        positions=pf.state.positions.numpy(),
+        xs=np.array([o["position"] for o in OBSERVATIONS], dtype=float),
+        bags=np.array([[o["words"].count(v) for v in VOCABULARY] for o in OBSERVATIONS], float),
+    )
+    hyper = Hyper(
+        alpha=H["alpha"],
+        gamma=H["gamma"],
+        beta=H["beta"],
+        m0=np.array(H["m0"]),
+        kappa0=H["kappa0"],
+        V0=np.array(H["V0"]),
+        nu0=NU0,
+        L=spec["L"],
+        K=spec["K"],
+    )
+    return request.param, model, pf, exported, hyper
+
+
+def test_the_state_is_what_it_should_test(setting):
+    name, _, pf, exported, _ = setting
+    distinct = set(map(tuple, np.c_[exported["concepts"], exported["positions"]]))
+    assert len(distinct) > 3  # several different particles
+    w = exported["weights"]
+    if name == "L2-K3-weighted":
+        assert w.max() / w.min() > 2  # the weights are far from uniform
+    else:
+        np.testing.assert_allclose(w, 1 / len(w))
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_exact_ig_equals_the_independent_reference(setting, form):
+    _, model, pf, e, hyper = setting
+    planner = make_planner("ig", form=form, mode="exact", normalise=True)
+    result = planner.score(
+        model, pf.state, {"position": torch.as_tensor(CANDIDATES)}, weights=pf.weights()
+    )
+    expected = information_gain(
+        e["weights"], e["concepts"], e["positions"], e["xs"], e["bags"], CANDIDATES, hyper, form
+    )
+    np.testing.assert_allclose(utilities_of(result).numpy(), expected, rtol=1e-9, atol=1e-12)
+
+
+def test_the_paper_s_scale_is_the_sum_over_j(setting):
+    """``normalise=False`` (the paper's Σ_j) is J times the per-pseudo-observation value."""
+    _, model, pf, e, hyper = setting
+    planner = make_planner("ig", form="paper", mode="exact", num_pseudo=7)
+    result = planner.score(
+        model, pf.state, {"position": torch.as_tensor(CANDIDATES)}, weights=pf.weights()
+    )
+    expected = information_gain(
+        e["weights"], e["concepts"], e["positions"], e["xs"], e["bags"], CANDIDATES, hyper, "paper"
+    )
+    np.testing.assert_allclose(utilities_of(result).numpy(), 7 * expected, rtol=1e-9, atol=1e-12)
+
+
+def test_reference_joint_predictive_is_the_model_s_sum_over_c_and_i(setting):
+    """Localises a failure above: the reference's p(x_a, s | Z^r) against the model's terms of
+    Eq. qn summed over (C, i) (the planners' input)."""
+    _, model, pf, e, hyper = setting
+    x = torch.as_tensor(CANDIDATES[2])
+    eye = torch.eye(len(VOCABULARY), dtype=torch.float64)
+    for s in range(len(VOCABULARY)):
+        terms = model.log_joint(
+            pf.state.n_ci, pf.state.stats, {"position": x.unsqueeze(0), "words": eye[s : s + 1]}
+        )
+        ours = torch.logsumexp(terms.flatten(-2), -1).numpy()
+        for r in range(0, pf.num_particles, 7):
+            expected = log_joint_predictive(
+                e["concepts"][r], e["positions"][r], e["xs"], e["bags"], CANDIDATES[2], hyper
+            )[s]
+            assert ours[r] == pytest.approx(expected, rel=1e-10)
+
+
+def test_reference_matches_its_kl_identities(setting):
+    """A check of the reference itself: ``conditional`` is Σ_r ω_r KL(p_r || p̄_ω) and
+    ``bayes`` is Σ_r q_r KL(p_r || p̄_q) + KL(q || ω) (planners/information_gain.py)."""
+    _, _, _, e, hyper = setting
+    w = e["weights"] / e["weights"].sum()
+    args = (e["weights"], e["concepts"], e["positions"], e["xs"], e["bags"])
+    for a, candidate in enumerate(CANDIDATES):
+        log_joint = np.array(
+            [
+                log_joint_predictive(
+                    e["concepts"][r], e["positions"][r], e["xs"], e["bags"], candidate, hyper
+                )
+                for r in range(len(w))
+            ]
+        )
+        px = np.exp(log_joint).sum(1)
+        p = np.exp(log_joint) / px[:, None]  # p_r(s) = p(s | x_a, Z^r)
+        q = w * px / (w * px).sum()
+
+        def kl(a_, b_):
+            return float((a_ * np.log(a_ / b_)).sum())
+
+        mixed_w, mixed_q = w @ p, q @ p
+        conditional = sum(w[r] * kl(p[r], mixed_w) for r in range(len(w)))
+        bayes = sum(q[r] * kl(p[r], mixed_q) for r in range(len(w))) + kl(q, w)
+        ig = {f: information_gain(*args, CANDIDATES[a : a + 1], hyper, f)[0] for f in FORMS}
+        assert ig["conditional"] == pytest.approx(conditional, rel=1e-9, abs=1e-12)
+        assert ig["bayes"] == pytest.approx(bayes, rel=1e-9, abs=1e-12)
