@@ -1,8 +1,17 @@
-"""Reproducible randomness from one ``torch.Generator``.
+"""Reproducible randomness from one ``torch.Generator``: the package's one categorical sampler.
 
 Most draws take the generator directly. Samplers that do not accept one (the gamma draws of
 torch.distributions and Pyro) run inside :func:`seeded_from`, which forks torch's global RNG and
 seeds it from the generator, so the run stays reproducible and the global RNG is untouched.
+
+Every categorical draw of the package (the filter's ``(C_n, i_n)``, the planners'
+pseudo-observations and new assignments, the resampling schemes' ancestors) goes through
+:func:`inverse_cdf`: a uniform ``u ∈ [0, 1)`` picks the first category ``m`` whose cumulative
+weight exceeds ``u`` times the total, ``F[m] > u F[M-1]`` (the weights need not be normalised).
+:func:`categorical` and :func:`categorical_cdf` draw the uniforms for it, one tensor of shape
+``[*B, num]`` per call, so each call consumes ``prod(B) · num`` uniforms of the generator in
+row-major order; the resampling schemes arrange their own uniforms (sorted, stratified,
+systematic) and pass them in.
 """
 
 from __future__ import annotations
@@ -24,11 +33,43 @@ def seeded_from(generator: torch.Generator) -> Iterator[None]:
         yield
 
 
-def categorical(logits: Tensor, generator: torch.Generator) -> Tensor:
-    """One draw per row from ``softmax(logits)``: ``[*B, V]`` -> ``[*B]`` (inverse CDF)."""
-    probs = torch.softmax(logits, dim=-1)
-    cdf = probs.cumsum(-1)
-    u = torch.rand(cdf.shape[:-1] + (1,), generator=generator, device=cdf.device, dtype=cdf.dtype)
-    u = u * cdf[..., -1:]
-    index = torch.searchsorted(cdf.contiguous(), u.contiguous()).squeeze(-1)
-    return index.clamp_(max=logits.shape[-1] - 1)
+def shifted_exp(logits: Tensor) -> Tensor:
+    """``exp(logits − max)`` along the last dim: weights proportional to ``softmax(logits)``
+    (a row of ``-inf`` gives zeros)."""
+    peak = logits.amax(-1, keepdim=True)
+    peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
+    return (logits - peak).exp_()
+
+
+def inverse_cdf(cdf: Tensor, uniforms: Tensor) -> Tensor:
+    """The category of each uniform under cumulative (unnormalised) weights.
+
+    Args:
+        cdf: ``F [*B, M]``, non-decreasing along the last dim, ``F[M-1] > 0``.
+        uniforms: ``u [*B, N]`` in ``[0, 1)`` (a 1-D ``cdf [M]`` takes any ``u`` shape).
+
+    Returns:
+        ``[*B, N]`` long: the first ``m`` with ``F[m] > u F[M-1]`` (so a category of weight 0
+        is never drawn), clamped to ``M − 1`` against rounding.
+    """
+    scaled = (uniforms * cdf[..., -1:]).contiguous()
+    index = torch.searchsorted(cdf.contiguous(), scaled, right=True)
+    return index.clamp_(max=cdf.shape[-1] - 1)
+
+
+def categorical_cdf(cdf: Tensor, generator: torch.Generator, num: int | None = None) -> Tensor:
+    """Draws from the categorical of cumulative weights ``cdf [*B, M]`` (see :func:`inverse_cdf`).
+
+    Returns ``[*B]`` (one draw per row, ``num=None``) or ``[*B, num]``; it consumes one uniform
+    per draw, drawn as one ``[*B, num or 1]`` tensor.
+    """
+    shape = (*cdf.shape[:-1], 1 if num is None else num)
+    u = torch.rand(shape, generator=generator, device=cdf.device, dtype=cdf.dtype)
+    index = inverse_cdf(cdf, u)
+    return index.squeeze(-1) if num is None else index
+
+
+def categorical(logits: Tensor, generator: torch.Generator, num: int | None = None) -> Tensor:
+    """Draws from ``softmax(logits)`` per row: ``[*B, M]`` -> ``[*B]`` (``num=None``) or
+    ``[*B, num]`` (independent draws), by the inverse CDF of ``exp(logits − max)``."""
+    return categorical_cdf(shifted_exp(logits).cumsum_(-1), generator, num)

@@ -11,32 +11,33 @@ from collections.abc import Callable
 import torch
 from torch import Tensor
 
+from spcoae_torch.rng import inverse_cdf
+
 Resampler = Callable[[Tensor, torch.Generator, int], Tensor]
 
 
-def _inverse_cdf(weights: Tensor, uniforms: Tensor) -> Tensor:
-    """Indices of sorted ``uniforms [M]`` in [0, 1) under the CDF of ``weights [R]``."""
-    cdf = weights.cumsum(0)
-    cdf = cdf / cdf[-1]
-    return torch.searchsorted(cdf, uniforms, right=True).clamp_(max=weights.shape[0] - 1)
+def _ancestors(weights: Tensor, uniforms: Tensor) -> Tensor:
+    """The particle of each of ``uniforms [M]`` in [0, 1) under the CDF of ``weights [R]``
+    (the package's one inverse CDF, :func:`spcoae_torch.rng.inverse_cdf`): ``[M]``."""
+    return inverse_cdf(weights.cumsum(0), uniforms)
 
 
 def multinomial(weights: Tensor, generator: torch.Generator, num: int) -> Tensor:
     """Independent draws from Cat(w): the scheme of the paper (Algorithm 1, lines 10-13)."""
     u = torch.rand(num, generator=generator, device=weights.device, dtype=weights.dtype)
-    return _inverse_cdf(weights, u.sort().values)
+    return _ancestors(weights, u.sort().values)
 
 
 def stratified(weights: Tensor, generator: torch.Generator, num: int) -> Tensor:
     """One uniform in each stratum [m/M, (m+1)/M)."""
     u = torch.rand(num, generator=generator, device=weights.device, dtype=weights.dtype)
-    return _inverse_cdf(weights, (torch.arange(num, device=weights.device) + u) / num)
+    return _ancestors(weights, (torch.arange(num, device=weights.device) + u) / num)
 
 
 def systematic(weights: Tensor, generator: torch.Generator, num: int) -> Tensor:
     """One uniform shared by all strata: counts are ⌊M w⌋ or ⌈M w⌉."""
     u = torch.rand((), generator=generator, device=weights.device, dtype=weights.dtype)
-    return _inverse_cdf(weights, (torch.arange(num, device=weights.device) + u) / num)
+    return _ancestors(weights, (torch.arange(num, device=weights.device) + u) / num)
 
 
 def residual(weights: Tensor, generator: torch.Generator, num: int) -> Tensor:
