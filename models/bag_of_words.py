@@ -126,10 +126,6 @@ class BagOfWords(Component):
     def observed(self, x: Tensor) -> None:
         self.lengths.append(int(x.sum().item()))
 
-    def decode(self, x: Tensor) -> dict[str, int]:
-        """An encoded bag ``[G]`` back to ``{word: count}``."""
-        return {self.words[g]: int(c) for g, c in enumerate(x.tolist()) if c}
-
     # -- statistics ---------------------------------------------------------------------------
     def _pad(self, t: Tensor) -> Tensor:
         """Pad the last dim of ``t`` with zeros up to the current vocabulary size ``G``."""

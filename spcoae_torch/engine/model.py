@@ -107,17 +107,6 @@ class SpatialConceptModel:
             total = total + (lp.unsqueeze(-1) if c.attach == "C" else lp.unsqueeze(-2))
         return total
 
-    def log_slot_predictive(
-        self, stats: Mapping[str, Stats], encoded: Encoded, attach: str
-    ) -> Tensor | None:
-        """Σ of the log predictives of the observed components on ``attach``: ``[*B, R, S]``."""
-        total = None
-        for c in self.components:
-            if c.attach == attach and c.name in encoded:
-                lp = c.log_predictive(stats[c.name], encoded[c.name])
-                total = lp if total is None else total + lp
-        return total
-
     def assign(
         self,
         n_ci: Tensor,
