@@ -61,7 +61,10 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         ],
     ),
     "pmi": ("spcoae_torch/language/pmi.py", ["tests/test_pmi.py"]),
-    "metrics": ("spcoae_torch/records/metrics.py", ["tests/test_metrics.py"]),
+    "metrics": (
+        "spcoae_torch/records/metrics.py",
+        ["tests/test_metrics.py", "tests/test_metrics_edges.py"],
+    ),
     "bag_of_words": (
         "spcoae_torch/models/bag_of_words.py",
         [

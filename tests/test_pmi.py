@@ -69,3 +69,16 @@ def test_top_words_are_sorted_by_pmi_with_their_values():
     for k in (0, 1):
         for word, value in top[k]:
             assert value == pytest.approx(expected[k, words.index(word)], rel=1e-12, abs=1e-14)
+
+
+def test_top_words_gives_five_by_default():
+    rng = np.random.default_rng(4)
+    pi, phi = rng.dirichlet(np.ones(2)), rng.dirichlet(np.ones(3), size=2)
+    W = rng.dirichlet(np.ones(8), size=2)
+    words = [f"w{g}" for g in range(8)]
+    args = [torch.as_tensor(v) for v in (pi, phi, W)]
+    top = top_words(*args, words, slots=[2])
+    assert list(top) == [2] and len(top[2]) == 5
+    values = [v for _, v in top[2]]
+    assert values == sorted(values, reverse=True)
+    assert values[0] == pytest.approx(numpy_pmi(pi, phi, W)[2].max(), rel=1e-12)

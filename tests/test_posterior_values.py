@@ -135,3 +135,53 @@ def test_concept_prior_log_prob_matches_numpy(Lc, Kc):
     for r in range(len(counts)):
         np.testing.assert_allclose(value[r], numpy_log_prior(counts[r], ALPHA, GAMMA), rtol=1e-12)
         assert np.exp(value[r]).sum() == pytest.approx(1.0, abs=1e-12)
+
+
+def test_concept_prior_takes_any_batch_shape():
+    """``[.., L, K]``: with two batch dims (candidates x particles, as the planners may use)
+    every method reduces over L and K only."""
+    rng = np.random.default_rng(5)
+    counts = rng.integers(0, 3, size=(2, 3, L, K)).astype(float)
+    prior = ConceptPrior(alpha=ALPHA, gamma=GAMMA, L=L, K=K)
+    n_ci = torch.as_tensor(counts)
+    log_prob = prior.log_prob(n_ci).numpy()
+    means = prior.posterior_mean(n_ci)
+    entropy = prior.entropy(n_ci).numpy()
+    assert entropy.shape == (2, 3)
+    for a in range(2):
+        for r in range(3):
+            t_lk = counts[a, r]
+            np.testing.assert_allclose(log_prob[a, r], numpy_log_prior(t_lk, ALPHA, GAMMA))
+            t_l = t_lk.sum(1)
+            pi = (t_l + ALPHA / L) / (t_l.sum() + ALPHA)
+            np.testing.assert_allclose(means["pi"][a, r].numpy(), pi, rtol=1e-12)
+            single = prior.entropy(torch.as_tensor(t_lk)).item()
+            assert entropy[a, r] == pytest.approx(single, rel=1e-12)
+
+
+@pytest.mark.parametrize("L_, K_", [(1, 1), (1, 4), (4, 1)])
+def test_concept_prior_accepts_one_concept_or_one_position(L_, K_):
+    prior = ConceptPrior(alpha=ALPHA, gamma=GAMMA, L=L_, K=K_)
+    value = prior.log_prob(torch.zeros(L_, K_, dtype=torch.float64))
+    assert torch.exp(value).sum().item() == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"alpha": 0.0},
+        {"gamma": 0.0},
+        {"alpha": -1.0, "gamma": 0.0},
+        {"alpha": 0.0, "gamma": 1.0},
+        {"alpha": 1.0, "gamma": -0.1},
+    ],
+)
+def test_concept_prior_refuses_non_positive_concentrations(kw):
+    with pytest.raises(ValueError, match="alpha and gamma must be > 0"):
+        ConceptPrior(**kw)
+
+
+@pytest.mark.parametrize("kw", [{"L": 0}, {"K": 0}, {"L": 0, "K": 3}, {"L": 3, "K": -1}])
+def test_concept_prior_refuses_no_slots(kw):
+    with pytest.raises(ValueError, match="L and K must be >= 1"):
+        ConceptPrior(**kw)
