@@ -12,6 +12,12 @@ and the :class:`~spcoae_torch.models.base.Component` methods (``log_predictive``
 ``update``, ``entropy``, ``enumerate_support``, ``unique_slots``), never through a
 component's tensors.
 
+:meth:`Planner.score` checks and converts its inputs into one :class:`ScoringInputs` and hands it
+to :meth:`Planner.evaluate`, the method a planner implements; it returns :class:`Scores`, the
+utilities ``[A]`` and whatever else the planner measured (the information gain before any
+travel cost). A wrapper (the travel cost, IG min) calls the wrapped planner's ``evaluate`` on
+the same inputs, so they are checked once and every planner sees the same normalised weights.
+
 Selection (Algorithm 2, line 11) is the argmax of the utilities over the allowed candidates:
 the unvisited ones (Experiment I) or all of them when revisits are on (Experiment II).
 """
@@ -35,14 +41,30 @@ MAX_ELEMENTS = 2**22
 
 
 @dataclass(frozen=True)
-class Decision:
-    """The validated inputs of one decision, as the planners' ``_score`` receives them.
+class Scores:
+    """What one scoring of ``A`` candidates measured.
+
+    Attributes:
+        utilities: ``[A]`` larger is better; :meth:`Planner.select` takes their argmax.
+        information_gain: ``[A]`` the information gain before any travel cost, for the
+            planners that compute one (Algorithm 2's Eq. draw_Z_X_a; Algorithm 3's
+            ``J (H_now − H̄_a)``), else ``None``: a diagnostic, e.g. for a stopping rule on
+            the largest IG.
+    """
+
+    utilities: Tensor
+    information_gain: Tensor | None = None
+
+
+@dataclass(frozen=True)
+class ScoringInputs:
+    """The validated inputs of one scoring, as :meth:`Planner.evaluate` receives them.
 
     Attributes:
         model: the composed model.
         state: the particles (every tensor's first dim is the particle).
         candidates: given modality name -> ``[A, *event]`` on the state's device and dtype.
-        weights: ``[R]`` normalised particle weights.
+        weights: ``[R]`` normalised particle weights ``ω``.
         generator: the source of randomness (on the state's device), or ``None``.
         travel_cost: ``[A]`` path lengths in cells from the robot (``inf``: unreachable), or
             ``None``.
@@ -73,17 +95,12 @@ class Decision:
 class Planner(ABC):
     """Scores ``A`` candidates against the particle state: one utility per candidate.
 
-    Subclasses implement :meth:`_score` on validated inputs; :meth:`score` validates and
-    :meth:`select` picks the argmax over allowed candidates.
+    Subclasses implement :meth:`evaluate` on validated inputs; :meth:`score` validates and
+    calls it, :meth:`select` picks the argmax over allowed candidates.
     """
 
     #: The name of the planner on the command line (see :mod:`spcoae_torch.planners.registry`).
     name: str = "planner"
-
-    #: The information gain ``[A]`` of the last :meth:`score`, before any travel cost, for the
-    #: planners that compute one (``None`` for the others): a diagnostic, e.g. for a stopping
-    #: rule on the largest IG.
-    last_information_gain: Tensor | None = None
 
     def score(
         self,
@@ -94,8 +111,9 @@ class Planner(ABC):
         weights: Tensor | None = None,
         generator: torch.Generator | None = None,
         travel_cost: Tensor | Any | None = None,
-    ) -> Tensor:
-        """Utilities ``[A]`` of the candidates (larger is better).
+    ) -> Scores:
+        """The :class:`Scores` of the candidates: utilities ``[A]`` (larger is better) and the
+        information gain ``[A]`` where the planner computes one.
 
         Args:
             model: the composed model.
@@ -115,13 +133,22 @@ class Planner(ABC):
             ValueError: naming the problem, for an empty candidate set, a name the model lacks,
                 a batch of the wrong event shape, non-finite values, or bad weights or costs.
         """
-        decision = validate(model, state, candidates, weights, generator, travel_cost)
-        utilities = self._score(decision)
-        return utilities
+        inputs = validate(model, state, candidates, weights, generator, travel_cost)
+        scores = self.evaluate(inputs)
+        A = inputs.num_candidates
+        for what, value in (
+            ("utilities", scores.utilities),
+            ("information_gain", scores.information_gain),
+        ):
+            if value is not None and tuple(value.shape) != (A,):
+                raise ValueError(
+                    f"{self!r} returned {what} of shape {tuple(value.shape)}, not [A] = [{A}]"
+                )
+        return scores
 
     @abstractmethod
-    def _score(self, decision: Decision) -> Tensor:
-        """Utilities ``[A]`` for validated inputs."""
+    def evaluate(self, inputs: ScoringInputs) -> Scores:
+        """The :class:`Scores` of validated inputs (utilities and IG ``[A]``)."""
 
     def select(
         self,
@@ -179,7 +206,7 @@ def validate(
     weights: Tensor | None,
     generator: torch.Generator | None,
     travel_cost: Tensor | Any | None,
-) -> Decision:
+) -> ScoringInputs:
     """Check and convert the inputs of :meth:`Planner.score` (``ValueError`` naming the issue)."""
     device, dtype = state.n_ci.device, state.n_ci.dtype
     if not isinstance(candidates, Mapping) or not candidates:
@@ -235,7 +262,7 @@ def validate(
             raise ValueError("travel_cost must be >= 0 (inf for unreachable), without NaN")
     if generator is not None and generator.device.type != device.type:
         raise ValueError(f"generator is on {generator.device}, the particles on {device}")
-    return Decision(model, state, converted, w, generator, cost)
+    return ScoringInputs(model, state, converted, w, generator, cost)
 
 
 def _check_event(component: Component, row: Tensor, name: str) -> None:

@@ -9,9 +9,8 @@ from dataclasses import asdict
 from typing import Any
 
 import torch
-from torch import Tensor
 
-from spcoae_torch.planners.base import Decision, Planner
+from spcoae_torch.planners.base import Planner, Scores, ScoringInputs
 from spcoae_torch.planners.information_gain import InformationGain, InformationGainOptions
 from spcoae_torch.planners.registry import register_planner
 
@@ -22,18 +21,20 @@ class Random(Planner):
 
     name = "random"
 
-    def _score(self, decision: Decision) -> Tensor:
-        generator = decision.require_generator(self.name)
-        return torch.rand(
-            decision.num_candidates,
+    def evaluate(self, inputs: ScoringInputs) -> Scores:
+        generator = inputs.require_generator(self.name)
+        utilities = torch.rand(
+            inputs.num_candidates,
             generator=generator,
             device=generator.device,
-            dtype=decision.weights.dtype,
+            dtype=inputs.weights.dtype,
         )
+        return Scores(utilities)
 
 
 class IGMin(Planner):
-    """(E) IG min: the smallest information gain first, ``utility = −IG`` (any IG options).
+    """(E) IG min: the smallest information gain first, ``utility = −IG`` (any IG options);
+    the information gain is the wrapped planner's.
 
     Args:
         **options: passed to :class:`~spcoae_torch.planners.information_gain.InformationGain`.
@@ -47,13 +48,9 @@ class IGMin(Planner):
     def __repr__(self) -> str:
         return f"IGMin({self.ig!r})"
 
-    @property  # type: ignore[override]
-    def last_information_gain(self) -> Tensor | None:
-        """The IG of the last decision (the utility is its negative)."""
-        return self.ig.last_information_gain
-
-    def _score(self, decision: Decision) -> Tensor:
-        return -self.ig._score(decision)
+    def evaluate(self, inputs: ScoringInputs) -> Scores:
+        scores = self.ig.evaluate(inputs)
+        return Scores(-scores.utilities, scores.information_gain)
 
 
 @register_planner("random", label="Random", summary="(C) Random: uniform over the allowed", order=4)

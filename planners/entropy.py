@@ -64,14 +64,10 @@ from torch import Tensor
 
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
-from spcoae_torch.planners.base import MAX_ELEMENTS, Decision, Planner, validate
+from spcoae_torch.planners.base import MAX_ELEMENTS, Planner, Scores, ScoringInputs, validate
 from spcoae_torch.planners.registry import option, register_planner
-from spcoae_torch.planners.tables import (
-    PseudoObservationTables,
-    draw_categorical,
-    draw_from_cdf,
-    softmax,
-)
+from spcoae_torch.planners.tables import PseudoObservationTables, softmax
+from spcoae_torch.rng import categorical, categorical_cdf
 
 Assignment = Literal["sample", "marginal", "exclude"]
 Weighting = Literal["paper", "bayes"]
@@ -82,7 +78,7 @@ class _Candidate:
     """Per-candidate tables, ``[R, M]`` and ``[R, M, O]`` (units, then the other index)."""
 
     logits: Tensor  # b [R, M]: log Σ_o q̃ without the sampled modalities
-    cdf_other: Tensor  # CDF of p(o | m, x_a, Z^r) over o [R, M, O]
+    cdf_other: Tensor  # cumulative p(o | m, x_a, Z^r) over o [R, M, O]
     other_entropy: Tensor  # H(o | m) [R, M]
     other_change: Tensor  # E_{o | m} ΔH(prior + given) [R, M]
     change: Tensor  # ΔH(prior + given) at (l, k), flattened [R, L K]
@@ -165,8 +161,10 @@ class EntropyPlanner(Planner):
         return num_particles * self.num_pseudo
 
     # -- the decision ----------------------------------------------------------------------------
-    def _score(self, decision: Decision) -> Tensor:
-        d = decision
+    def evaluate(self, inputs: ScoringInputs) -> Scores:
+        """``J (H_now − H̄_a)`` (or per pseudo-observation with ``normalise``) as both the
+        utilities and the information gain (its entropy-difference form): ``[A]``."""
+        d = inputs
         tables = PseudoObservationTables(d.model, d.state, list(d.candidates))
         context = _Context(d, tables, self.max_elements, self.parameters)
         generator = None
@@ -216,7 +214,7 @@ class EntropyPlanner(Planner):
             else:  # P from the mixture Σ_r v_r p(S | x_a, Z^r)
                 assert generator is not None
                 P = self.per_candidate
-                rows = draw_categorical(particle_weights.log(), P, generator)  # [A_c, P]
+                rows = categorical(particle_weights.log(), generator, P)  # [A_c, P]
                 chosen = cand.logits[torch.arange(A_c, device=rows.device)[:, None], rows]
                 values, _ = tables.sample(chosen.reshape(1, A_c * P, -1), rows.reshape(-1), 1,
                                           generator)  # fmt: skip
@@ -226,8 +224,7 @@ class EntropyPlanner(Planner):
             after = context.entropy_after(cand, which, flat, self.assignment, generator)
             out[a0:a1] = context.entropy_now - (weights * after.reshape(A_c, -1)).sum(-1)
         out = out if self.normalise else out * J
-        self.last_information_gain = out  # the entropy-difference form of the IG
-        return out
+        return Scores(out, out)  # the IG in its entropy-difference form
 
     def entropy_after(
         self,
@@ -272,7 +269,7 @@ class _Context:
     """What one decision of :class:`EntropyPlanner` shares across candidates."""
 
     def __init__(
-        self, d: Decision, tables: PseudoObservationTables, max_elements: int, parameters: bool
+        self, d: ScoringInputs, tables: PseudoObservationTables, max_elements: int, parameters: bool
     ) -> None:
         self.d, self.tables, self.max_elements = d, tables, max_elements
         self.parameters = parameters
@@ -298,11 +295,11 @@ class _Context:
         for c in t.given if self.parameters else []:
             delta = t.entropy_change(c, chunk[c.name])[:, t.slots[c.name].inverse]  # [A_c, R, S]
             change = change + (delta.unsqueeze(-1) if c.attach == "C" else delta.unsqueeze(-2))
-        split = t.split_units(base)  # [A_c, R, M, O]
+        split = t.units.split(base)  # [A_c, R, M, O]
         logits = torch.logsumexp(split, -1)
         p_other = (split - logits.unsqueeze(-1)).exp()
         other_entropy = -torch.special.xlogy(p_other, p_other).sum(-1)
-        other_change = (p_other * t.split_units(change)).sum(-1)
+        other_change = (p_other * t.units.split(change)).sum(-1)
         cdf_other = p_other.cumsum(-1)
         return _Candidate(logits, cdf_other, other_entropy, other_change, change.flatten(-2))
 
@@ -318,7 +315,7 @@ class _Context:
         at candidate ``which [N]`` (an index into ``cand``'s leading dim): ``[N]``."""
         t, R = self.tables, self.tables.R
         size = which.shape[0]
-        width = max(R * max(t.M, t.num_other) * 4, t.U * max(1, _numel(values, size)))
+        width = max(R * max(t.M, t.units.O) * 4, t.U * max(1, _numel(values, size)))
         step = max(1, self.max_elements // width)
         rows = torch.arange(R, device=t.device)
         out = torch.empty(size, device=t.device, dtype=t.dtype)
@@ -349,9 +346,9 @@ class _Context:
                     h_assign = h_assign + (w_new * h_q).sum(-1)
             else:
                 assert generator is not None
-                m = draw_from_cdf(e.cumsum_(-1), generator)  # (C_a, i_a) ~ q: [N_c, R]
-                o = draw_from_cdf(cand.cdf_other[at[:, None], rows, m], generator)
-                lk = t.lk_index(m, o)
+                m = categorical_cdf(e.cumsum_(-1), generator)  # (C_a, i_a) ~ q: [N_c, R]
+                o = categorical_cdf(cand.cdf_other[at[:, None], rows, m], generator)
+                lk = t.units.lk_index(m, o)
                 keys = self.groups * (t.L * t.K) + lk
                 h_assign = grouped_entropy(keys, w_new)
                 theta = (

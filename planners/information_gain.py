@@ -65,125 +65,105 @@ Pólya word predictive allocates ``[N, U, G]``).
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from typing import Literal
+from typing import ClassVar, Literal
 
 import torch
 from torch import Tensor
 
-from spcoae_torch.planners.base import MAX_ELEMENTS, Decision, Planner
+from spcoae_torch.planners.base import MAX_ELEMENTS, Planner, Scores, ScoringInputs
 from spcoae_torch.planners.registry import option, register_planner
-from spcoae_torch.planners.tables import (
-    PseudoObservationTables,
-    draw_categorical,
-    log_matmat,
-    log_matvec,
-    softmax,
-)
+from spcoae_torch.planners.tables import PseudoObservationTables, log_einsum, softmax
+from spcoae_torch.rng import categorical
 
 Form = Literal["paper", "conditional", "bayes"]
 Mode = Literal["sample", "exact"]
-Sampler = Literal["auto", "component", "support", "pooled"]
-SAMPLERS: tuple[str, ...] = ("auto", "component", "support", "pooled")
 
 FORMS: tuple[str, ...] = ("paper", "conditional", "bayes")
 
 
-class InformationGain(Planner):
-    """IG of each candidate (Algorithm 2, line 9; Eq. draw_Z_X_a), larger is better.
+# -- what every sampler shares ---------------------------------------------------------------
+@dataclass(frozen=True)
+class CandidateTerms:
+    """The mixture terms of a chunk of ``A_c`` candidates (Eq. p_Xa), what the samplers share.
 
-    Args:
-        form: ``"paper"`` (default), ``"conditional"`` or ``"bayes"`` (module docstring).
-        num_pseudo: ``J``, pseudo-observations per particle and candidate (10 in the paper).
-        mode: ``"sample"`` (Algorithm 2) or ``"exact"`` (sum over the finite support).
-        normalise: divide by ``J`` (nats per pseudo-observation) instead of the paper's sum.
-        sampler: in ``sample`` mode, ``"auto"`` draws from the finite support when there is one
-            of at most ``max_support`` values, ``"component"`` always uses ``Component.sample``,
-            ``"support"`` requires the support, ``"pooled"`` draws ``J`` per distinct unit once
-            per decision, shared by all candidates (module docstring).
-        max_support: the largest joint support enumerated.
-        max_elements: bound on the elements of each intermediate tensor (chunking).
-
-    The number of words of a pseudo-utterance is the sampled component's own parameter
-    (``BagOfWords(pseudo_length=1)`` in Experiment I, ``"observed"`` in Experiment II).
+    Attributes:
+        logits: ``b [A_c, R, M]``, ``log p(x_a, unit m | Z^r)``.
+        log_px: ``log p(x_a | Z^r)`` ``[A_c, R]``.
+        coef: ``[A_c, R, M]``, the log weight of unit ``m`` in ``f_r``: ``b`` (``paper``,
+            ``bayes``) or ``b − log p(x_a | Z^r)`` (``conditional``).
+        outer: ``v_r [A_c, R]``: ``ω_r``, or ``q_r ∝ ω_r p(x_a | Z^r)`` (``bayes``).
+        log_c: ``log c[a, u] = log Σ_{(r, m) ↦ u} ω_r exp(coef[a, r, m])`` ``[A_c, U]``: the
+            denominator ``Σ_r' ω_r' f_r'(S) = Σ_u c[a, u] p(S | u)``.
     """
 
-    name = "ig"
+    logits: Tensor
+    log_px: Tensor
+    coef: Tensor
+    outer: Tensor
+    log_c: Tensor
 
-    def __init__(
-        self,
-        form: Form = "paper",
-        num_pseudo: int = 10,
-        *,
-        mode: Mode = "sample",
-        normalise: bool = False,
-        sampler: Sampler = "auto",
-        max_support: int = 4096,
-        max_elements: int = MAX_ELEMENTS,
-    ) -> None:
-        if form not in FORMS:
-            raise ValueError(f"form must be one of {FORMS}, got {form!r}")
-        if isinstance(num_pseudo, bool) or not isinstance(num_pseudo, int) or num_pseudo < 1:
-            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {num_pseudo!r}")
-        if mode not in ("sample", "exact"):
-            raise ValueError(f"mode must be 'sample' or 'exact', got {mode!r}")
-        if sampler not in SAMPLERS:
-            raise ValueError(f"sampler must be one of {SAMPLERS}, got {sampler!r}")
-        if not (isinstance(max_support, int) and max_support >= 1):
-            raise ValueError(f"max_support must be an int >= 1, got {max_support!r}")
-        if not (isinstance(max_elements, int) and max_elements >= 1):
-            raise ValueError(f"max_elements must be an int >= 1, got {max_elements!r}")
-        self.form, self.num_pseudo, self.mode = form, num_pseudo, mode
-        self.normalise, self.sampler = bool(normalise), sampler
-        self.max_support, self.max_elements = max_support, max_elements
 
-    def __repr__(self) -> str:
-        return (
-            f"InformationGain(form={self.form!r}, num_pseudo={self.num_pseudo}, "
-            f"mode={self.mode!r}, sampler={self.sampler!r}, normalise={self.normalise})"
-        )
+@dataclass(frozen=True)
+class IGProblem:
+    """One decision of :class:`InformationGain` as its :class:`Sampler` sees it.
 
-    def _score(self, decision: Decision) -> Tensor:
-        d = decision
-        tables = PseudoObservationTables(d.model, d.state, list(d.candidates))
-        R, M, U, J = tables.R, tables.M, tables.U, self.num_pseudo
-        A = d.num_candidates
-        support = None
-        if self.mode == "exact" or self.sampler not in ("component", "pooled"):
-            support = tables.support(self.max_support)
-            if support is None and (self.mode == "exact" or self.sampler == "support"):
-                names = [c.name for c in tables.sampled]
-                raise ValueError(
-                    f"{self.mode} mode needs a finite support of at most {self.max_support} "
-                    f"values for the sampled modalities {names} (see each component's "
-                    "enumerate_support; a bag of words has one for one-word pseudo-utterances)"
-                )
-        generator = None if self.mode == "exact" else d.require_generator("sampling IG")
-        budget = self.max_elements
-        lk = tables.L * tables.K if tables.units in ("Ci", "none") else max(tables.L, tables.K)
-        pool = None
-        if support is not None:
-            values, V = support
-            log_lik = tables.unit_log_likelihood(values, V)  # [V, U]
-            width = max(V, M, J, lk)
-            a_chunk = max(1, min(A, budget // (R * width)))
-            r_block = max(1, min(R, budget // (V * M), budget // (a_chunk * width)))
-        elif self.sampler == "pooled":
-            assert generator is not None
-            pool = self._pool(tables, generator)  # [J, U, U]
-            width = max(M * J * M, U * J, lk)
-            a_chunk = max(1, min(A, budget // (R * width)))
-            r_block = max(1, min(R, budget // (a_chunk * width), budget // (M * J * M)))
-        else:
-            assert generator is not None
-            width = max(U, M, tables.event_numel)
-            a_chunk = max(1, min(A, budget // (R * J * width)))
-            r_block = max(1, min(R, budget // (a_chunk * J * width)))
-        log_w = d.weights.log()
+    Attributes:
+        inputs: the validated inputs.
+        tables: the per-decision tables of the sampled modalities.
+        form: the IG form.
+        num_pseudo: ``J``.
+        max_support: the largest joint support enumerated.
+        max_elements: bound on the elements of each intermediate tensor.
+    """
+
+    inputs: ScoringInputs
+    tables: PseudoObservationTables
+    form: str
+    num_pseudo: int
+    max_support: int
+    max_elements: int
+
+    def support(self) -> tuple[dict[str, Tensor], int] | None:
+        """The sampled modalities' joint finite support (``[V, *event]`` each, ``V``), if any."""
+        return self.tables.support(self.max_support)
+
+    def require_support(self, mode: str) -> tuple[dict[str, Tensor], int]:
+        """:meth:`support`, or ``ValueError`` naming the modalities without one."""
+        support = self.support()
+        if support is None:
+            names = [c.name for c in self.tables.sampled]
+            raise ValueError(
+                f"{mode} mode needs a finite support of at most {self.max_support} "
+                f"values for the sampled modalities {names} (see each component's "
+                "enumerate_support; a bag of words has one for one-word pseudo-utterances)"
+            )
+        return support
+
+    def generator(self) -> torch.Generator:
+        return self.inputs.require_generator("sampling IG")
+
+    def chunk_sizes(self, width: int, block: int, r_width: int) -> tuple[int, int]:
+        """``(a_chunk, r_block)``: candidates per chunk and particles per block such that
+        ``[A_c, R, width]`` and ``[A_c, R_b, r_width]`` fit ``max_elements`` (and
+        ``[R_b, block]``), at least 1 each."""
+        budget, R = self.max_elements, self.tables.R
+        a_chunk = max(1, min(self.inputs.num_candidates, budget // (R * width)))
+        r_block = max(1, min(R, budget // block, budget // (a_chunk * r_width)))
+        return a_chunk, r_block
+
+    def over_chunks(self, a_chunk: int, per_chunk: Callable[[CandidateTerms], Tensor]) -> Tensor:
+        """``per_chunk`` of the :class:`CandidateTerms` of every ``a_chunk`` candidates,
+        concatenated: ``[A]``."""
+        tables, w = self.tables, self.inputs.weights
+        A, R = self.inputs.num_candidates, tables.R
+        log_w = w.log()
         out = torch.empty(A, device=tables.device, dtype=tables.dtype)
         for a0 in range(0, A, a_chunk):
             a1 = min(A, a0 + a_chunk)
-            chunk = {name: x[a0:a1] for name, x in d.candidates.items()}
+            chunk = {name: x[a0:a1] for name, x in self.inputs.candidates.items()}
             on_c, on_i = tables.given_terms(chunk)
             logits = tables.mixture_logits(on_c, on_i, a1 - a0)  # b [A_c, R, M]
             log_px = torch.logsumexp(logits, -1)  # log p(x_a | Z^r) [A_c, R]
@@ -191,100 +171,200 @@ class InformationGain(Planner):
             if self.form == "bayes":
                 outer = softmax(log_w + log_px)  # q_r ∝ ω_r p(x_a | Z^r)
             else:
-                outer = d.weights.expand(a1 - a0, R)
+                outer = w.expand(a1 - a0, R)
             log_c = tables.unit_logsumexp(log_w[:, None] + coef)  # [A_c, U]
-            if support is not None:
-                out[a0:a1] = self._support_chunk(
-                    tables, log_lik, coef, log_px, outer, log_c, generator, r_block
-                )
-            elif pool is not None:
-                out[a0:a1] = self._pooled_chunk(tables, pool, logits, coef, outer, log_c, r_block)
-            else:
-                assert generator is not None
-                out[a0:a1] = self._sample_chunk(tables, coef, outer, log_c, generator, r_block)
-        out = out if self.normalise else out * J
-        self.last_information_gain = out
+            out[a0:a1] = per_chunk(CandidateTerms(logits, log_px, coef, outer, log_c))
         return out
 
-    def _support_chunk(
+
+# -- the samplers ---------------------------------------------------------------------------
+class Sampler(ABC):
+    """How :class:`InformationGain` takes the expectation over the pseudo-observations
+    ``S ~ p(S | x_a, Z^r)`` (the sum over ``j`` of Eq. draw_Z_X_a), one class per ``sampler``
+    option (and :class:`ExactSum` for ``mode="exact"``)."""
+
+    #: The ``sampler`` option that names it.
+    name: ClassVar[str]
+
+    @abstractmethod
+    def __call__(self, problem: IGProblem) -> Tensor:
+        """The IG per pseudo-observation of every candidate: ``[A]``."""
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+
+class _OverSupport(Sampler):
+    """Through the finite support of the sampled modalities: ``log f_r(v)`` for every value
+    ``v`` against the ``U`` distinct units; subclasses take the expectation over ``v``."""
+
+    def over_support(
         self,
-        tables: PseudoObservationTables,
-        log_lik: Tensor,
-        coef: Tensor,
-        log_px: Tensor,
-        outer: Tensor,
-        log_c: Tensor,
+        problem: IGProblem,
+        support: tuple[dict[str, Tensor], int],
         generator: torch.Generator | None,
-        r_block: int,
     ) -> Tensor:
-        """Per-observation IG of a chunk of candidates by summing over (or drawing from) the
-        support: ``log_lik [V, U]``, ``coef [A_c, R, M]`` -> ``[A_c]``."""
-        A_c, R, _ = coef.shape
-        den = log_matmat(log_lik, log_c)  # log Σ_r' u_r' f_r'(v): [A_c, V]
-        total = torch.zeros(A_c, device=coef.device, dtype=coef.dtype)
-        for r0 in range(0, R, r_block):
-            r1 = min(R, r0 + r_block)
-            table = log_lik[:, tables.unit_inverse[r0:r1]]  # log p(v | m, Z^r): [V, R_b, M]
-            t_max = table.amax(-1)  # [V, R_b]
-            block = coef[:, r0:r1]
-            c_max = block.amax(-1, keepdim=True)
-            product = torch.einsum(
-                "arm,vrm->arv", (block - c_max).exp(), (table - t_max.unsqueeze(-1)).exp()
-            )
-            num = product.log() + c_max + t_max.T  # log f_r(v): [A_c, R_b, V]
-            if not bool(torch.isfinite(num).all()):
-                exact = torch.logsumexp(block.unsqueeze(2) + table.permute(1, 0, 2), -1)
-                num = torch.where(torch.isfinite(num), num, exact)
-            if self.form == "conditional":
-                log_p = num
-            else:
-                log_p = num - log_px[:, r0:r1, None]  # log p(v | x_a, Z^r)
-            ratio = num - den.unsqueeze(1)
-            if self.mode == "exact":
-                p = log_p.exp()
-                per = torch.where(p > 0, p * ratio, torch.zeros_like(p)).sum(-1)
-            else:
-                assert generator is not None
-                drawn = draw_categorical(log_p, self.num_pseudo, generator)  # [A_c, R_b, J]
-                per = ratio.gather(-1, drawn).mean(-1)
-            total = total + (per * outer[:, r0:r1]).sum(-1)
-        return total
+        values, V = support
+        tables, J = problem.tables, problem.num_pseudo
+        log_lik = tables.unit_log_likelihood(values, V)  # log p(v | u): [V, U]
+        width = max(V, tables.M, J, tables.units.logit_width)
+        a_chunk, r_block = problem.chunk_sizes(width, V * tables.M, width)
 
-    def _sample_chunk(
-        self,
-        tables: PseudoObservationTables,
-        coef: Tensor,
-        outer: Tensor,
-        log_c: Tensor,
-        generator: torch.Generator,
-        r_block: int,
+        def per_chunk(t: CandidateTerms) -> Tensor:
+            A_c, R, _ = t.coef.shape
+            den = log_einsum("au,uv->av", t.log_c, log_lik.T, shift_b_first=True)  # [A_c, V]
+            total = torch.zeros(A_c, device=t.coef.device, dtype=t.coef.dtype)
+            for r0 in range(0, R, r_block):
+                r1 = min(R, r0 + r_block)
+                table = log_lik[:, tables.unit_inverse[r0:r1]]  # log p(v | m, Z^r) [V, R_b, M]
+                block = t.coef[:, r0:r1]
+                num = log_einsum("arm,vrm->arv", block, table)  # log f_r(v): [A_c, R_b, V]
+                if problem.form == "conditional":
+                    log_p = num
+                else:
+                    log_p = num - t.log_px[:, r0:r1, None]  # log p(v | x_a, Z^r)
+                ratio = num - den.unsqueeze(1)
+                per = self.expectation(log_p, ratio, J, generator)  # [A_c, R_b]
+                total = total + (per * t.outer[:, r0:r1]).sum(-1)
+            return total
+
+        return problem.over_chunks(a_chunk, per_chunk)
+
+    @abstractmethod
+    def expectation(
+        self, log_p: Tensor, ratio: Tensor, J: int, generator: torch.Generator | None
     ) -> Tensor:
-        """Per-observation IG of a chunk of candidates from ``J`` drawn pseudo-observations
-        per particle (through ``Component.sample``): ``coef [A_c, R, M]`` -> ``[A_c]``."""
-        A_c, R, M = coef.shape
-        J, U = self.num_pseudo, tables.U
-        total = torch.zeros(A_c, device=coef.device, dtype=coef.dtype)
-        for r0 in range(0, R, r_block):
-            r1 = min(R, r0 + r_block)
-            R_b = r1 - r0
-            rows = None if R_b == R else torch.arange(r0, r1, device=coef.device)
-            block = coef[:, r0:r1]
-            values, _ = tables.sample(block, rows, J, generator)  # [A_c, J, R_b, *event]
-            N = A_c * J * R_b
-            flat = {name: v.reshape(N, *v.shape[3:]) for name, v in values.items()}
-            log_lik = tables.unit_log_likelihood(flat, N).reshape(A_c, J * R_b, U)
-            den = log_matvec(log_lik, log_c).reshape(A_c, J, R_b)
-            index = tables.unit_inverse[r0:r1].expand(A_c, J, R_b, M)
-            own = log_lik.reshape(A_c, J, R_b, U).gather(-1, index)  # log p(S | m, Z^r)
-            num = torch.logsumexp(block.unsqueeze(1) + own, -1)  # log f_r(S): [A_c, J, R_b]
-            total = total + ((num - den).mean(1) * outer[:, r0:r1]).sum(-1)
-        return total
+        """``E_{v ~ p} ratio`` per row: ``log_p``, ``ratio [*B, V]`` -> ``[*B]``."""
 
-    def _pool(self, tables: PseudoObservationTables, generator: torch.Generator) -> Tensor:
+
+class ExactSum(_OverSupport):
+    """``mode="exact"``: the sum over the finite support, ``Σ_v p(v | x_a, Z^r) ratio(v)``, the
+    expectation of the sampled estimate given the particles (no draws)."""
+
+    name = "exact"
+
+    def __call__(self, problem: IGProblem) -> Tensor:
+        return self.over_support(problem, problem.require_support("exact"), None)
+
+    def expectation(
+        self, log_p: Tensor, ratio: Tensor, J: int, generator: torch.Generator | None
+    ) -> Tensor:
+        p = log_p.exp()
+        return torch.where(p > 0, p * ratio, torch.zeros_like(p)).sum(-1)
+
+
+class SupportSampler(_OverSupport):
+    """``sampler="support"``: ``J`` indices into the finite support drawn from the exact
+    ``p(v | x_a, Z^r)`` (the law of ``Component.sample``, far cheaper); ``ValueError`` without
+    a finite support."""
+
+    name = "support"
+
+    def __call__(self, problem: IGProblem) -> Tensor:
+        support = problem.require_support("sample")
+        return self.over_support(problem, support, problem.generator())
+
+    def expectation(
+        self, log_p: Tensor, ratio: Tensor, J: int, generator: torch.Generator | None
+    ) -> Tensor:
+        assert generator is not None
+        drawn = categorical(log_p, generator, J)  # [*B, J]
+        return ratio.gather(-1, drawn).mean(-1)
+
+
+class ComponentSampler(Sampler):
+    """``sampler="component"``: ``J`` pseudo-observations per particle and candidate through
+    ``Component.sample`` (the generic path: multi-word bags, modalities without a support)."""
+
+    name = "component"
+
+    def __call__(self, problem: IGProblem) -> Tensor:
+        generator = problem.generator()
+        tables, J = problem.tables, problem.num_pseudo
+        M, U = tables.M, tables.U
+        width = max(U, M, tables.event_numel)
+        a_chunk, r_block = problem.chunk_sizes(J * width, 1, J * width)
+
+        def per_chunk(t: CandidateTerms) -> Tensor:
+            A_c, R, _ = t.coef.shape
+            total = torch.zeros(A_c, device=t.coef.device, dtype=t.coef.dtype)
+            for r0 in range(0, R, r_block):
+                r1 = min(R, r0 + r_block)
+                R_b = r1 - r0
+                rows = None if R_b == R else torch.arange(r0, r1, device=t.coef.device)
+                block = t.coef[:, r0:r1]
+                values, _ = tables.sample(block, rows, J, generator)  # [A_c, J, R_b, *event]
+                N = A_c * J * R_b
+                flat = {name: v.reshape(N, *v.shape[3:]) for name, v in values.items()}
+                log_lik = tables.unit_log_likelihood(flat, N).reshape(A_c, J * R_b, U)
+                den = log_einsum("anu,aux->anx", log_lik, t.log_c.unsqueeze(-1)).reshape(
+                    A_c, J, R_b
+                )
+                index = tables.unit_inverse[r0:r1].expand(A_c, J, R_b, M)
+                own = log_lik.reshape(A_c, J, R_b, U).gather(-1, index)  # log p(S | m, Z^r)
+                num = torch.logsumexp(block.unsqueeze(1) + own, -1)  # log f_r(S) [A_c, J, R_b]
+                total = total + ((num - den).mean(1) * t.outer[:, r0:r1]).sum(-1)
+            return total
+
+        return problem.over_chunks(a_chunk, per_chunk)
+
+
+class AutoSampler(Sampler):
+    """``sampler="auto"`` (default): :class:`SupportSampler` when the sampled modalities have a
+    finite support of at most ``max_support`` values, else :class:`ComponentSampler`."""
+
+    name = "auto"
+
+    def __call__(self, problem: IGProblem) -> Tensor:
+        support = problem.support()
+        if support is None:
+            return ComponentSampler()(problem)
+        return SupportSampler().over_support(problem, support, problem.generator())
+
+
+class PooledSampler(Sampler):
+    """``sampler="pooled"``: ``J`` pseudo-observations of each of the ``U`` distinct units, drawn
+    once per decision through ``Component.sample`` and shared by every candidate and particle;
+    each particle's mixture over the units is summed exactly (module docstring)."""
+
+    name = "pooled"
+
+    def __call__(self, problem: IGProblem) -> Tensor:
+        generator = problem.generator()
+        tables, J = problem.tables, problem.num_pseudo
+        M, U = tables.M, tables.U
+        pool = self.pool(tables, J, generator)  # [J, U, U]
+        width = max(M * J * M, U * J, tables.units.logit_width)
+        a_chunk, r_block = problem.chunk_sizes(width, M * J * M, width)
+        den_table = pool.reshape(J * U, U).T  # log p(S^{u, j} | u') as [U', J U]
+
+        def per_chunk(t: CandidateTerms) -> Tensor:
+            A_c, R, _ = t.coef.shape
+            den = log_einsum("au,un->an", t.log_c, den_table, shift_b_first=True)
+            den = den.reshape(A_c, J, U)
+            draw = softmax(t.logits)  # p(m | x_a, Z^r): [A_c, R, M]
+            total = torch.zeros(A_c, device=t.coef.device, dtype=t.coef.dtype)
+            for r0 in range(0, R, r_block):
+                r1 = min(R, r0 + r_block)
+                units = tables.unit_inverse[r0:r1]  # [R_b, M]
+                # log p(S^{u(r,m), j} | u(r,m')): [R_b, M, J, M']
+                own = pool[:, units[:, :, None], units[:, None, :]].permute(1, 2, 0, 3)
+                block = t.coef[:, r0:r1]
+                num = log_einsum("arn,rmjn->armj", block, own)  # log f_r(S) [A_c, R_b, M, J]
+                ratio = num - den[:, :, units].permute(0, 2, 3, 1)  # [A_c, R_b, M, J]
+                p = draw[:, r0:r1]
+                per = torch.where(p > 0, p * ratio.mean(-1), torch.zeros_like(p)).sum(-1)
+                total = total + (per * t.outer[:, r0:r1]).sum(-1)
+            return total
+
+        return problem.over_chunks(a_chunk, per_chunk)
+
+    @staticmethod
+    def pool(tables: PseudoObservationTables, J: int, generator: torch.Generator) -> Tensor:
         """``J`` pseudo-observations of every distinct unit (``Component.sample`` of one
         particle and slot that has it), against every unit: ``log p(S^{u, j} | u')``,
         ``[J, U, U']``."""
-        J, U = self.num_pseudo, tables.U
+        U = tables.U
         flat = tables.unit_inverse.reshape(-1)
         first = torch.full((U,), flat.numel(), dtype=torch.long, device=flat.device)
         first = first.scatter_reduce(
@@ -299,43 +379,86 @@ class InformationGain(Planner):
             values[c.name] = x.reshape(J * U, *x.shape[2:])  # [J U, *event]
         return tables.unit_log_likelihood(values, J * U).reshape(J, U, U)
 
-    def _pooled_chunk(
+
+#: The samplers by their ``sampler`` option.
+SAMPLERS: dict[str, type[Sampler]] = {
+    cls.name: cls for cls in (AutoSampler, ComponentSampler, SupportSampler, PooledSampler)
+}
+
+
+class InformationGain(Planner):
+    """IG of each candidate (Algorithm 2, line 9; Eq. draw_Z_X_a), larger is better.
+
+    Args:
+        form: ``"paper"`` (default), ``"conditional"`` or ``"bayes"`` (module docstring).
+        num_pseudo: ``J``, pseudo-observations per particle and candidate (10 in the paper).
+        mode: ``"sample"`` (Algorithm 2) or ``"exact"`` (sum over the finite support,
+            :class:`ExactSum`).
+        normalise: divide by ``J`` (nats per pseudo-observation) instead of the paper's sum.
+        sampler: in ``sample`` mode, how the pseudo-observations are drawn: a :class:`Sampler`
+            or its name, ``"auto"`` (:class:`AutoSampler`: from the finite support when there
+            is one of at most ``max_support`` values), ``"component"`` (always
+            ``Component.sample``), ``"support"`` (requires the support), ``"pooled"`` (``J``
+            per distinct unit once per decision, shared by all candidates).
+        max_support: the largest joint support enumerated.
+        max_elements: bound on the elements of each intermediate tensor (chunking).
+
+    The number of words of a pseudo-utterance is the sampled component's own parameter
+    (``BagOfWords(pseudo_length=1)`` in Experiment I, ``"observed"`` in Experiment II).
+
+    Attributes:
+        sampler: the sampler's name; ``sampling``: the :class:`Sampler` that :meth:`evaluate`
+            calls (:class:`ExactSum` in the exact mode).
+    """
+
+    name = "ig"
+
+    def __init__(
         self,
-        tables: PseudoObservationTables,
-        pool: Tensor,
-        logits: Tensor,
-        coef: Tensor,
-        outer: Tensor,
-        log_c: Tensor,
-        r_block: int,
-    ) -> Tensor:
-        """Per-observation IG of a chunk of candidates from the shared pool ``[J, U, U]``:
-        ``coef [A_c, R, M]`` -> ``[A_c]``."""
-        A_c, R, M = coef.shape
-        J, U = pool.shape[0], pool.shape[1]
-        den = log_matmat(pool.reshape(J * U, U), log_c).reshape(A_c, J, U)
-        draw = softmax(logits)  # p(m | x_a, Z^r): [A_c, R, M]
-        total = torch.zeros(A_c, device=coef.device, dtype=coef.dtype)
-        for r0 in range(0, R, r_block):
-            r1 = min(R, r0 + r_block)
-            units = tables.unit_inverse[r0:r1]  # [R_b, M]
-            # log p(S^{u(r,m), j} | u(r,m')): [R_b, M, J, M']
-            own = pool[:, units[:, :, None], units[:, None, :]].permute(1, 2, 0, 3)
-            o_max = own.amax(-1)  # [R_b, M, J]
-            block = coef[:, r0:r1]
-            c_max = block.amax(-1, keepdim=True)  # [A_c, R_b, 1]
-            product = torch.einsum(
-                "arn,rmjn->armj", (block - c_max).exp(), (own - o_max.unsqueeze(-1)).exp()
-            )
-            num = product.log() + c_max.unsqueeze(-1) + o_max  # log f_r(S): [A_c, R_b, M, J]
-            if not bool(torch.isfinite(num).all()):
-                exact = torch.logsumexp(block[:, :, None, None, :] + own, -1)
-                num = torch.where(torch.isfinite(num), num, exact)
-            ratio = num - den[:, :, units].permute(0, 2, 3, 1)  # [A_c, R_b, M, J]
-            p = draw[:, r0:r1]
-            per = torch.where(p > 0, p * ratio.mean(-1), torch.zeros_like(p)).sum(-1)
-            total = total + (per * outer[:, r0:r1]).sum(-1)
-        return total
+        form: Form = "paper",
+        num_pseudo: int = 10,
+        *,
+        mode: Mode = "sample",
+        normalise: bool = False,
+        sampler: str | Sampler = "auto",
+        max_support: int = 4096,
+        max_elements: int = MAX_ELEMENTS,
+    ) -> None:
+        if form not in FORMS:
+            raise ValueError(f"form must be one of {FORMS}, got {form!r}")
+        if isinstance(num_pseudo, bool) or not isinstance(num_pseudo, int) or num_pseudo < 1:
+            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {num_pseudo!r}")
+        if mode not in ("sample", "exact"):
+            raise ValueError(f"mode must be 'sample' or 'exact', got {mode!r}")
+        if not isinstance(sampler, Sampler):
+            if sampler not in SAMPLERS:
+                raise ValueError(f"sampler must be one of {tuple(SAMPLERS)}, got {sampler!r}")
+            sampler = SAMPLERS[sampler]()
+        if not (isinstance(max_support, int) and max_support >= 1):
+            raise ValueError(f"max_support must be an int >= 1, got {max_support!r}")
+        if not (isinstance(max_elements, int) and max_elements >= 1):
+            raise ValueError(f"max_elements must be an int >= 1, got {max_elements!r}")
+        self.form, self.num_pseudo, self.mode = form, num_pseudo, mode
+        self.normalise, self.sampler = bool(normalise), sampler.name
+        self.sampling: Sampler = ExactSum() if mode == "exact" else sampler
+        self.max_support, self.max_elements = max_support, max_elements
+
+    def __repr__(self) -> str:
+        return (
+            f"InformationGain(form={self.form!r}, num_pseudo={self.num_pseudo}, "
+            f"mode={self.mode!r}, sampler={self.sampler!r}, normalise={self.normalise})"
+        )
+
+    def evaluate(self, inputs: ScoringInputs) -> Scores:
+        """``IG_a`` of Eq. draw_Z_X_a (summed over ``j``, or per pseudo-observation with
+        ``normalise``) as both the utilities and the information gain: ``[A]``."""
+        tables = PseudoObservationTables(inputs.model, inputs.state, list(inputs.candidates))
+        problem = IGProblem(
+            inputs, tables, self.form, self.num_pseudo, self.max_support, self.max_elements
+        )
+        per_observation = self.sampling(problem)  # [A]
+        out = per_observation if self.normalise else per_observation * self.num_pseudo
+        return Scores(out, out)
 
 
 @dataclass(frozen=True)
@@ -359,7 +482,7 @@ class InformationGainOptions:
         "candidates, for modalities without a finite support such as vision)",
         flag="ig-sampler",
         spec="sampler",
-        choices=SAMPLERS,
+        choices=tuple(SAMPLERS),
     )
     mode: str = option(
         "sample",

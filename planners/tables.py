@@ -25,14 +25,20 @@ mixture over all particles, the denominator of Eq. draw_Z_X_a, becomes exactly
 so one pseudo-observation costs ``U`` predictive evaluations rather than ``R L``. The given
 modalities are deduplicated the same way (``U_x`` Student-t evaluations per candidate instead of
 ``R K``).
+
+The units. Every latent pair ``(l, k)`` is one ``(m, o)``: the unit ``m`` and the *other* index
+``o`` that the units do not cover. :class:`Units` is one small class per kind (on ``C``, on
+``i``, on both, on nothing), so that each operation on the units is written once per kind.
+:func:`log_einsum` is the log-space matrix product all the planners' mixtures go through.
 """
 
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import ClassVar
 
 import torch
 from torch import Tensor
@@ -40,8 +46,7 @@ from torch import Tensor
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
 from spcoae_torch.models.base import Component, Stats
-
-Units = Literal["C", "i", "Ci", "none"]
+from spcoae_torch.rng import categorical, shifted_exp
 
 
 @dataclass(frozen=True)
@@ -61,6 +66,212 @@ def _event_batch(x: Tensor, component: Component) -> Tensor:
     return x.unsqueeze(x.dim() - component.event_dim)
 
 
+# -- the units ------------------------------------------------------------------------------------
+def log_terms(log_prior: Tensor, on_c: Tensor | None, on_i: Tensor | None, size: int) -> Tensor:
+    """``log p(C=l, i=k | Z^r) + Σ_given log p(x_a | ·)``: ``[R, L, K]``, ``[A, R, L]``,
+    ``[A, R, K]`` -> ``[A, R, L, K]`` (``size = A``)."""
+    total = log_prior.expand(size, *log_prior.shape)
+    if on_c is not None:
+        total = total + on_c.unsqueeze(-1)
+    if on_i is not None:
+        total = total + on_i.unsqueeze(-2)
+    return total
+
+
+def _sum_other(log_prior: Tensor, kept: Tensor | None, other: Tensor | None, size: int) -> Tensor:
+    """``log Σ_o exp(prior[r, m, o] + other[a, r, o]) + kept[a, r, m]``: the prior ``[R, M, O]``
+    summed over the index the units do not cover, ``[A, R, M]``."""
+    if other is None:
+        reduced = torch.logsumexp(log_prior, -1).expand(size, -1, -1)
+    else:
+        reduced = log_einsum("rmo,aro->arm", log_prior, other)
+    return reduced if kept is None else reduced + kept
+
+
+class Units(ABC):
+    """The slots that the sampled modalities hang from, as one unit index ``m`` of size ``M``,
+    and the other latent index ``o`` of size ``O``: every ``(l, k)`` is one ``(m, o)``.
+
+    Args:
+        L, K: the numbers of concepts and of position distributions.
+    """
+
+    #: ``"C"``, ``"i"``, ``"Ci"`` (both) or ``"none"`` (nothing sampled).
+    name: ClassVar[str]
+
+    def __init__(self, L: int, K: int) -> None:
+        self.L, self.K = L, K
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(L={self.L}, K={self.K})"
+
+    #: The number of units ``M`` and of values ``O`` of the other index (``M O = L K``).
+    M: int
+    O: int
+
+    @property
+    def logit_width(self) -> int:
+        """Elements per (candidate, particle) of the largest intermediate of
+        :meth:`mixture_logits` (for chunking)."""
+        return self.L * self.K
+
+    @abstractmethod
+    def split(self, t: Tensor) -> Tensor:
+        """``[..., L, K]`` -> ``[..., M, O]``: the unit axis, then the other index."""
+
+    @abstractmethod
+    def lk_index(self, m: Tensor, o: Tensor) -> Tensor:
+        """The flat ``l K + k`` of unit ``m`` and other index ``o``."""
+
+    @abstractmethod
+    def slot(self, m: Tensor, attach: str) -> Tensor:
+        """The slot (``l`` or ``k``) of unit ``m`` of a component attached to ``attach``."""
+
+    @abstractmethod
+    def keys(self, inverse: Tensor, attach: str) -> Tensor:
+        """A component's distinct-slot ids ``inverse [R, S]`` per unit: ``[R, M]``."""
+
+    @abstractmethod
+    def mixture_logits(
+        self, log_prior: Tensor, on_c: Tensor | None, on_i: Tensor | None, size: int
+    ) -> Tensor:
+        """``b[a, r, m]`` from the prior ``[R, L, K]`` and the given modalities' terms on ``C``
+        ``[A, R, L]`` and on ``i`` ``[A, R, K]``: ``[A, R, M]``."""
+
+
+class OnConcepts(Units):
+    """Every sampled modality is on ``C`` (the paper's words): ``m = l``, ``o = k``."""
+
+    name = "C"
+
+    def __init__(self, L: int, K: int) -> None:
+        super().__init__(L, K)
+        self.M, self.O = L, K
+
+    @property
+    def logit_width(self) -> int:
+        return max(self.L, self.K)
+
+    def split(self, t: Tensor) -> Tensor:
+        return t
+
+    def lk_index(self, m: Tensor, o: Tensor) -> Tensor:
+        return m * self.K + o
+
+    def slot(self, m: Tensor, attach: str) -> Tensor:
+        return m
+
+    def keys(self, inverse: Tensor, attach: str) -> Tensor:
+        return inverse
+
+    def mixture_logits(
+        self, log_prior: Tensor, on_c: Tensor | None, on_i: Tensor | None, size: int
+    ) -> Tensor:
+        return _sum_other(log_prior, on_c, on_i, size)
+
+
+class OnPositions(Units):
+    """Every sampled modality is on ``i``: ``m = k``, ``o = l``."""
+
+    name = "i"
+
+    def __init__(self, L: int, K: int) -> None:
+        super().__init__(L, K)
+        self.M, self.O = K, L
+
+    @property
+    def logit_width(self) -> int:
+        return max(self.L, self.K)
+
+    def split(self, t: Tensor) -> Tensor:
+        return t.transpose(-1, -2)
+
+    def lk_index(self, m: Tensor, o: Tensor) -> Tensor:
+        return o * self.K + m
+
+    def slot(self, m: Tensor, attach: str) -> Tensor:
+        return m
+
+    def keys(self, inverse: Tensor, attach: str) -> Tensor:
+        return inverse
+
+    def mixture_logits(
+        self, log_prior: Tensor, on_c: Tensor | None, on_i: Tensor | None, size: int
+    ) -> Tensor:
+        return _sum_other(log_prior.transpose(-1, -2), on_i, on_c, size)
+
+
+class OnPairs(Units):
+    """Sampled modalities on both indices: ``m = l K + k`` (``M = L K``), no other index."""
+
+    name = "Ci"
+
+    def __init__(self, L: int, K: int) -> None:
+        super().__init__(L, K)
+        self.M, self.O = L * K, 1
+
+    def split(self, t: Tensor) -> Tensor:
+        return t.flatten(-2).unsqueeze(-1)
+
+    def lk_index(self, m: Tensor, o: Tensor) -> Tensor:
+        return m
+
+    def slot(self, m: Tensor, attach: str) -> Tensor:
+        return m // self.K if attach == "C" else m % self.K
+
+    def keys(self, inverse: Tensor, attach: str) -> Tensor:
+        R = inverse.shape[0]
+        spread = inverse[:, :, None] if attach == "C" else inverse[:, None, :]
+        return spread.expand(R, self.L, self.K).reshape(R, self.M)
+
+    def mixture_logits(
+        self, log_prior: Tensor, on_c: Tensor | None, on_i: Tensor | None, size: int
+    ) -> Tensor:
+        return log_terms(log_prior, on_c, on_i, size).flatten(-2)
+
+
+class NoUnits(Units):
+    """Nothing is sampled (every modality given, or none observable yet): one unit, ``o = (l,
+    k)``."""
+
+    name = "none"
+
+    def __init__(self, L: int, K: int) -> None:
+        super().__init__(L, K)
+        self.M, self.O = 1, L * K
+
+    def split(self, t: Tensor) -> Tensor:
+        return t.flatten(-2).unsqueeze(-2)
+
+    def lk_index(self, m: Tensor, o: Tensor) -> Tensor:
+        return o
+
+    def slot(self, m: Tensor, attach: str) -> Tensor:
+        raise RuntimeError("no modality is sampled: there is no slot to draw from")
+
+    def keys(self, inverse: Tensor, attach: str) -> Tensor:
+        raise RuntimeError("no modality is sampled: there are no unit keys")
+
+    def mixture_logits(
+        self, log_prior: Tensor, on_c: Tensor | None, on_i: Tensor | None, size: int
+    ) -> Tensor:
+        terms = log_terms(log_prior, on_c, on_i, size).flatten(-2)
+        return torch.logsumexp(terms, -1, keepdim=True)
+
+
+def units_of(sampled: Sequence[Component], L: int, K: int) -> Units:
+    """The :class:`Units` of the sampled components' attachments."""
+    on_c = any(c.attach == "C" for c in sampled)
+    on_i = any(c.attach == "i" for c in sampled)
+    kind = {
+        (True, True): OnPairs,
+        (True, False): OnConcepts,
+        (False, True): OnPositions,
+        (False, False): NoUnits,
+    }
+    return kind[on_c, on_i](L, K)
+
+
 class PseudoObservationTables:
     """Per-decision tables shared by
     :class:`~spcoae_torch.planners.information_gain.InformationGain` and
@@ -70,6 +281,11 @@ class PseudoObservationTables:
         model: the composed model.
         state: the particles.
         given: names of the given modalities (the candidates' keys); the rest are sampled.
+
+    Attributes:
+        units: the :class:`Units` of the sampled modalities (``M = units.M`` of them).
+        unit_inverse: ``[R, M]`` the distinct unit ``u < U`` of each (particle, unit).
+        U: the number of distinct units.
     """
 
     def __init__(
@@ -85,10 +301,8 @@ class PseudoObservationTables:
                 numel = self._probe(c)
                 (self.sampled if numel is not None else self.unobservable).append(c)
                 self._numel += max(1, numel or 0)
-        on_c = any(c.attach == "C" for c in self.sampled)
-        on_i = any(c.attach == "i" for c in self.sampled)
-        self.units: Units = "Ci" if on_c and on_i else "C" if on_c else "i" if on_i else "none"
-        self.M = {"C": self.L, "i": self.K, "Ci": self.L * self.K, "none": 1}[self.units]
+        self.units = units_of(self.sampled, self.L, self.K)
+        self.M = self.units.M
         #: log p(C=l, i=k | Z^r): [R, L, K] (the model with nothing observed is the prior).
         self.log_prior = model.log_joint(state.n_ci, state.stats, {})
         self.slots = {c.name: Slots(*c.unique_slots(state.stats[c.name])) for c in model.components}
@@ -111,49 +325,26 @@ class PseudoObservationTables:
 
     # -- units ----------------------------------------------------------------------------------
     def _build_units(self) -> None:
-        R, M = self.R, self.M
-        if self.units == "none":
-            self.unit_inverse = torch.zeros(R, 1, dtype=torch.long, device=self.device)
+        """The distinct units: a unit's key is the distinct slot of every sampled component."""
+        keys = [self.units.keys(self.slots[c.name].inverse, c.attach) for c in self.sampled]
+        if not keys:  # nothing sampled: one unit
+            self.unit_inverse = torch.zeros(self.R, 1, dtype=torch.long, device=self.device)
             self.unit_slot: dict[str, Tensor | None] = {}
             self.U = 1
-            return
-        keys = []
-        for c in self.sampled:
-            inverse = self.slots[c.name].inverse  # [R, S]
-            if self.units == "Ci":
-                inverse = (
-                    inverse[:, :, None].expand(R, self.L, self.K)
-                    if c.attach == "C"
-                    else inverse[:, None, :].expand(R, self.L, self.K)
-                )
-            keys.append(inverse.reshape(R, M))
-        if len(keys) == 1:
+        elif len(keys) == 1:
             self.unit_inverse = keys[0]
             self.unit_slot = {self.sampled[0].name: None}  # the identity
             self.U = self.slots[self.sampled[0].name].count
-            return
-        stacked = torch.stack(keys, -1).reshape(R * M, len(keys))
-        unit_keys, inverse = torch.unique(stacked, dim=0, return_inverse=True)
-        self.unit_inverse = inverse.reshape(R, M)
-        self.unit_slot = {c.name: unit_keys[:, i] for i, c in enumerate(self.sampled)}
-        self.U = unit_keys.shape[0]
-
-    def to_lk(self, t: Tensor) -> Tensor:
-        """A ``[..., R, M]`` unit tensor viewed as ``[..., R, L|1, K|1]``."""
-        shape = t.shape[:-1]
-        if self.units == "C":
-            return t.reshape(*shape, self.L, 1)
-        if self.units == "i":
-            return t.reshape(*shape, 1, self.K)
-        if self.units == "Ci":
-            return t.reshape(*shape, self.L, self.K)
-        return t.reshape(*shape, 1, 1)
+        else:
+            stacked = torch.stack(keys, -1).reshape(self.R * self.M, len(keys))
+            unit_keys, inverse = torch.unique(stacked, dim=0, return_inverse=True)
+            self.unit_inverse = inverse.reshape(self.R, self.M)
+            self.unit_slot = {c.name: unit_keys[:, i] for i, c in enumerate(self.sampled)}
+            self.U = unit_keys.shape[0]
 
     def unit_to_slot(self, m: Tensor, component: Component) -> Tensor:
         """The slot of ``component`` (``l`` or ``k``) of unit index ``m``."""
-        if self.units == "Ci":
-            return m // self.K if component.attach == "C" else m % self.K
-        return m
+        return self.units.slot(m, component.attach)
 
     # -- given modalities -------------------------------------------------------------------------
     def given_terms(self, candidates: dict[str, Tensor]) -> tuple[Tensor | None, Tensor | None]:
@@ -171,42 +362,19 @@ class PseudoObservationTables:
 
     def log_terms(self, on_c: Tensor | None, on_i: Tensor | None, size: int) -> Tensor:
         """``log p(C=l, i=k | Z^r) + Σ_given log p(x_a | ·)``: ``[A, R, L, K]``."""
-        total = self.log_prior.expand(size, *self.log_prior.shape)
-        if on_c is not None:
-            total = total + on_c.unsqueeze(-1)
-        if on_i is not None:
-            total = total + on_i.unsqueeze(-2)
-        return total
+        return log_terms(self.log_prior, on_c, on_i, size)
 
     def mixture_logits(self, on_c: Tensor | None, on_i: Tensor | None, size: int) -> Tensor:
         """``b[a, r, m]``: the log weight of unit ``m`` in ``p(x_a, S | Z^r)``, ``[A, R, M]``.
 
         ``Σ_m exp(b) = p(x_a | Z^r)``; ``softmax_m(b) = p(unit | x_a, Z^r)``.
         """
-        prior = self.log_prior
-        if self.units == "Ci":
-            return self.log_terms(on_c, on_i, size).flatten(-2)
-        if self.units == "none":
-            return torch.logsumexp(self.log_terms(on_c, on_i, size).flatten(-2), -1, keepdim=True)
-        if self.units == "C":
-            kept, other = on_c, on_i
-        else:
-            prior, kept, other = prior.transpose(-1, -2), on_i, on_c  # [R, K, L]
-        if other is None:
-            reduced = torch.logsumexp(prior, -1).expand(size, -1, -1)
-        else:  # log Σ_o exp(prior[r, m, o] + other[a, r, o]) as a batched matrix product
-            p_max = prior.amax(-1, keepdim=True)
-            o_max = other.amax(-1, keepdim=True)
-            product = torch.einsum("rmo,aro->arm", (prior - p_max).exp(), (other - o_max).exp())
-            reduced = product.log() + p_max.squeeze(-1) + o_max
-        return reduced if kept is None else reduced + kept
+        return self.units.mixture_logits(self.log_prior, on_c, on_i, size)
 
     # -- sampled modalities ---------------------------------------------------------------------
     def unit_log_likelihood(self, values: dict[str, Tensor], size: int) -> Tensor:
         """``log p(S_n | u)`` of ``size`` pseudo-observations ``values[name] [N, *event]``:
         ``[N, U]``."""
-        if self.units == "none":
-            return torch.zeros(size, 1, device=self.device, dtype=self.dtype)
         per_component = {}
         for c in self.sampled:
             x = _event_batch(values[c.name], c)
@@ -214,9 +382,8 @@ class PseudoObservationTables:
         return self.unit_sum(per_component, size)
 
     def unit_sum(self, per_component: dict[str, Tensor], size: int) -> Tensor:
-        """Σ over the sampled components of ``per_component[name] [N, U_c]``, per unit."""
-        if self.units == "none":
-            return torch.zeros(size, 1, device=self.device, dtype=self.dtype)
+        """Σ over the sampled components of ``per_component[name] [N, U_c]``, per unit:
+        ``[N, U]`` (zeros when nothing is sampled)."""
         total = None
         for c in self.sampled:
             t = per_component[c.name]
@@ -224,7 +391,8 @@ class PseudoObservationTables:
             if index is not None:
                 t = t[:, index]
             total = t if total is None else total + t
-        assert total is not None
+        if total is None:
+            return torch.zeros(size, self.U, device=self.device, dtype=self.dtype)
         return total
 
     def entropy_change(self, component: Component, x: Tensor) -> Tensor:
@@ -235,32 +403,6 @@ class PseudoObservationTables:
         slot = torch.zeros(x.shape[0], U, dtype=torch.long, device=self.device)
         after = component.entropy(component.update(unique, _event_batch(x, component), slot))
         return after[..., 0] - component.entropy(unique)[..., 0]
-
-    # -- units against the other latent index ---------------------------------------------------
-    @property
-    def num_other(self) -> int:
-        """Size of the latent index the units do not cover (``K`` for units on ``C``)."""
-        return {"C": self.K, "i": self.L, "Ci": 1, "none": self.L * self.K}[self.units]
-
-    def split_units(self, t: Tensor) -> Tensor:
-        """``[..., R, L, K]`` -> ``[..., R, M, O]``: the unit axis, then the other index."""
-        if self.units == "C":
-            return t
-        if self.units == "i":
-            return t.transpose(-1, -2)
-        if self.units == "Ci":
-            return t.flatten(-2).unsqueeze(-1)
-        return t.flatten(-2).unsqueeze(-2)
-
-    def lk_index(self, m: Tensor, o: Tensor) -> Tensor:
-        """The flat ``l K + k`` of unit ``m`` and other index ``o``."""
-        if self.units == "C":
-            return m * self.K + o
-        if self.units == "i":
-            return o * self.K + m
-        if self.units == "Ci":
-            return m
-        return o
 
     def support(self, max_size: int) -> tuple[dict[str, Tensor], int] | None:
         """The joint finite support of the sampled modalities, ``[V, *event]`` each, and ``V``.
@@ -306,7 +448,7 @@ class PseudoObservationTables:
             ``m [A, num, R_b]`` each was drawn from (``(l, k) ~ p(C, i | x_a, Z^r)``, then
             ``S ~ p(S | l, k, Z^r)``, the draw of Eq. draw_Z_X_a).
         """
-        units = draw_categorical(logits, num, generator).permute(0, 2, 1)  # [A, num, R_b]
+        units = categorical(logits, generator, num).permute(0, 2, 1)  # [A, num, R_b]
         stats = self.state.stats if rows is None else self.state.select(rows).stats
         values = {
             c.name: c.sample(stats[c.name], self.unit_to_slot(units, c), generator)
@@ -332,72 +474,86 @@ class PseudoObservationTables:
         return total.log() + peak
 
 
-def _shifted_exp(logits: Tensor) -> Tensor:
-    """``exp(logits − max)`` along the last dim (rows of ``-inf`` give zeros)."""
-    peak = logits.amax(-1, keepdim=True)
-    peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
-    return (logits - peak).exp_()
-
-
 def softmax(logits: Tensor) -> Tensor:
     """``softmax`` over the last dim; several times faster than ``torch.softmax`` on the CPU
     for short float64 rows."""
-    e = _shifted_exp(logits)
+    e = shifted_exp(logits)
     return e / e.sum(-1, keepdim=True)
 
 
-def draw_categorical(logits: Tensor, num: int, generator: torch.Generator) -> Tensor:
-    """``num`` independent draws per row of ``softmax(logits [*B, M])``: ``[*B, num]``
-    (inverse CDF of the unnormalised weights)."""
-    cdf = _shifted_exp(logits).cumsum_(-1)
-    u = torch.rand(
-        (*logits.shape[:-1], num), generator=generator, device=logits.device, dtype=logits.dtype
+def _finite_max(t: Tensor, dim: int) -> Tensor:
+    """``amax`` along ``dim`` (kept), 0 where it is not finite (a row of ``-inf``)."""
+    peak = t.amax(dim, keepdim=True)
+    return torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
+
+
+def _aligned(t: Tensor, letters: str, target: str) -> Tensor:
+    """``t`` (dims named by ``letters``) as a view broadcastable to ``target``'s dims."""
+    order = [letters.index(c) for c in target if c in letters]
+    view = t.permute(order)
+    shape = [view.shape[order.index(letters.index(c))] if c in letters else 1 for c in target]
+    return view.reshape(shape)
+
+
+def _is_matmul(a: str, b: str, out: str) -> bool:
+    """Whether ``a,b->out`` is a (batched) matrix product ``...nk,...kp->...np``."""
+    return (
+        len(a) == len(b) == len(out) >= 2
+        and a[:-2] == b[:-2] == out[:-2]
+        and a[-1] == b[-2]
+        and out[-2:] == a[-2] + b[-1]
     )
-    index = torch.searchsorted(cdf.contiguous(), (u * cdf[..., -1:]).contiguous())
-    return index.clamp_(max=logits.shape[-1] - 1)
 
 
-def draw_from_cdf(cdf: Tensor, generator: torch.Generator) -> Tensor:
-    """One draw per row of the unnormalised cumulative weights ``cdf [*B, M]``: ``[*B]``."""
-    u = torch.rand((*cdf.shape[:-1], 1), generator=generator, device=cdf.device, dtype=cdf.dtype)
-    index = torch.searchsorted(cdf.contiguous(), u * cdf[..., -1:]).squeeze(-1)
-    return index.clamp_(max=cdf.shape[-1] - 1)
+def log_einsum(
+    equation: str, log_a: Tensor, log_b: Tensor, *, shift_b_first: bool = False
+) -> Tensor:
+    """``log einsum(equation, exp(log_a), exp(log_b))`` for one contracted index ``k``, e.g.
+    ``"rmo,aro->arm"``: ``log Σ_o exp(log_a[r, m, o] + log_b[a, r, o])``.
 
+    The planners' one log-space matrix product (the mixtures of Eq. p_Xa over the slots, the
+    numerators and denominators of Eq. draw_Z_X_a over the particles and distinct units).
+    Each factor is shifted by its maximum over ``k``, so it costs one ``exp`` per element of
+    each factor and one product, with no copy holding every term; the shifts are added back
+    afterwards (``log_b``'s first with ``shift_b_first``: the order changes the last bit, and
+    each caller keeps the one its recorded results were computed with). Entries that
+    underflow (every term more than ~700 nats below the factors' maxima) are redone with
+    ``logsumexp``, those entries only. A plain (batched) matrix product
+    ``"...nk,...kp->...np"`` goes to ``torch.matmul`` (``mm`` in 2-D), any other contraction
+    to ``torch.einsum`` (a permuted ``bmm``).
 
-def log_matvec(log_a: Tensor, log_c: Tensor) -> Tensor:
-    """``log Σ_u exp(log_a[b, n, u] + log_c[b, u])``: ``[B, N, U]``, ``[B, U]`` -> ``[B, N]``.
+    Args:
+        equation: ``"A,B->O"`` with single-letter dims, exactly one letter ``k`` in ``A`` and
+            ``B`` but not in ``O``; every other letter of ``A`` and ``B`` in ``O``.
+        log_a, log_b: the log factors, dims named by ``A`` and ``B``.
 
-    Done as a shifted batched matrix-vector product (one ``exp`` per element of ``log_a``); the
-    rows where that underflows (terms more than ~700 nats apart in both factors) are redone
-    with ``logsumexp``.
+    Returns:
+        the log contraction, dims named by ``O``.
     """
-    a_max = log_a.amax(-1, keepdim=True)
-    a_max = torch.where(torch.isfinite(a_max), a_max, torch.zeros_like(a_max))
-    c_max = log_c.amax(-1, keepdim=True)
-    c_max = torch.where(torch.isfinite(c_max), c_max, torch.zeros_like(c_max))
-    product = torch.bmm((log_a - a_max).exp_(), (log_c - c_max).exp().unsqueeze(-1)).squeeze(-1)
-    out = product.log_() + a_max.squeeze(-1) + c_max
+    inputs, out_letters = equation.replace(" ", "").split("->")
+    a_letters, b_letters = inputs.split(",")
+    (k,) = set(a_letters) & set(b_letters) - set(out_letters)
+    a_max = _finite_max(log_a, a_letters.index(k))
+    b_max = _finite_max(log_b, b_letters.index(k))
+    ea, eb = (log_a - a_max).exp(), (log_b - b_max).exp()
+    if _is_matmul(a_letters, b_letters, out_letters):
+        product = torch.matmul(ea, eb)
+    else:
+        product = torch.einsum(equation, ea, eb)
+    full = out_letters + k
+    a_shift = _aligned(a_max, a_letters, full)[..., 0]
+    b_shift = _aligned(b_max, b_letters, full)[..., 0]
+    if shift_b_first:
+        out = product.log_() + b_shift + a_shift
+    else:
+        out = product.log_() + a_shift + b_shift
     bad = ~torch.isfinite(out)
     if bool(bad.any()):
-        exact = torch.logsumexp(log_a + log_c.unsqueeze(1), -1)
-        out = torch.where(bad, exact, out)
-    return out
-
-
-def log_matmat(log_a: Tensor, log_c: Tensor) -> Tensor:
-    """``log Σ_u exp(log_a[n, u] + log_c[b, u])``: ``[N, U]``, ``[B, U]`` -> ``[B, N]``.
-
-    :func:`log_matvec` for one ``log_a`` shared by every row of ``log_c``: one shifted matrix
-    product, without a ``[B, N, U]`` copy; entries that underflow are redone with
-    ``logsumexp``.
-    """
-    a_max = log_a.amax(-1, keepdim=True)
-    a_max = torch.where(torch.isfinite(a_max), a_max, torch.zeros_like(a_max))
-    c_max = log_c.amax(-1, keepdim=True)
-    c_max = torch.where(torch.isfinite(c_max), c_max, torch.zeros_like(c_max))
-    product = (log_c - c_max).exp() @ (log_a - a_max).exp().T  # [B, N]
-    out = product.log_() + a_max.squeeze(-1) + c_max
-    bad = (~torch.isfinite(out)).nonzero(as_tuple=True)
-    if bad[0].numel():
-        out[bad] = torch.logsumexp(log_a[bad[1]] + log_c[bad[0]], -1)
+        where = bad.nonzero(as_tuple=True)
+        shape = (*out.shape, log_a.shape[a_letters.index(k)])
+        terms = (
+            _aligned(log_a, a_letters, full).expand(shape)[where]
+            + _aligned(log_b, b_letters, full).expand(shape)[where]
+        )  # [n_bad, K]
+        out[where] = torch.logsumexp(terms, -1)
     return out

@@ -2,7 +2,9 @@
 
 ``TravelCost(a)`` is the A* path length in cells from the robot's position to candidate ``a``
 (the environment's ``travel_costs(from_xy)``); it reaches the planners as ``travel_cost [A]``
-(``inf`` for an unreachable candidate).
+(``inf`` for an unreachable candidate). :class:`WithTravelCost` holds the penalty as its own
+object, :class:`TravelPenalty` (as BoTorch's ``PenalizedAcquisitionFunction`` holds a penalty
+module), and subtracts it from the wrapped planner's utilities.
 """
 
 from __future__ import annotations
@@ -10,20 +12,48 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, fields
 
+import torch
 from torch import Tensor
 
-from spcoae_torch.planners.base import Decision, Planner
+from spcoae_torch.planners.base import Planner, Scores, ScoringInputs
 from spcoae_torch.planners.entropy import EntropyOptions, EntropyPlanner
 from spcoae_torch.planners.information_gain import InformationGain, InformationGainOptions
 from spcoae_torch.planners.registry import option, register_planner
+
+
+class TravelPenalty:
+    """``η · TravelCost(a)``, the penalty of Eq. argmax_IG_cost: ``inputs`` -> ``[A]``.
+
+    Args:
+        eta: ``η >= 0`` per cell; with ``η = 0`` the penalty is exactly 0 (not ``0 · inf =
+            NaN`` for an unreachable candidate).
+    """
+
+    def __init__(self, eta: float = 0.005) -> None:
+        eta = float(eta)
+        if not (math.isfinite(eta) and eta >= 0):
+            raise ValueError(f"eta must be a finite number >= 0, got {eta}")
+        self.eta = eta
+
+    def __repr__(self) -> str:
+        return f"TravelPenalty(eta={self.eta})"
+
+    def __call__(self, inputs: ScoringInputs, who: str = "the travel penalty") -> Tensor:
+        """``[A]`` from ``inputs.travel_cost`` (``ValueError`` naming ``who`` without it)."""
+        cost = inputs.require_travel_cost(who)
+        if self.eta == 0:
+            return torch.zeros_like(cost)
+        return self.eta * cost
 
 
 class WithTravelCost(Planner):
     """``utility(a) = planner(a) − η · TravelCost(a)`` (paper, Eq. argmax_IG_cost).
 
     Wraps any planner without editing it (as BoTorch's ``PenalizedAcquisitionFunction`` wraps
-    an acquisition function). The paper's ``η = 0.005`` per cell is traded against the IG at
-    its own scale (summed over the ``J`` pseudo-observations).
+    an acquisition function): it calls the wrapped planner's :meth:`~Planner.evaluate` and
+    subtracts its :class:`TravelPenalty`; the information gain is the wrapped planner's,
+    before the cost. The paper's ``η = 0.005`` per cell is traded against the IG at its own
+    scale (summed over the ``J`` pseudo-observations).
 
     Args:
         planner: the wrapped planner.
@@ -33,26 +63,21 @@ class WithTravelCost(Planner):
     def __init__(self, planner: Planner, eta: float = 0.005) -> None:
         if not isinstance(planner, Planner):
             raise ValueError(f"WithTravelCost wraps a Planner, got {planner!r}")
-        eta = float(eta)
-        if not (math.isfinite(eta) and eta >= 0):
-            raise ValueError(f"eta must be a finite number >= 0, got {eta}")
-        self.planner, self.eta = planner, eta
+        self.planner, self.penalty = planner, TravelPenalty(eta)
         self.name = f"{planner.name}-cost"
+
+    @property
+    def eta(self) -> float:
+        """The penalty's weight ``η`` per cell."""
+        return self.penalty.eta
 
     def __repr__(self) -> str:
         return f"WithTravelCost({self.planner!r}, eta={self.eta})"
 
-    @property  # type: ignore[override]
-    def last_information_gain(self) -> Tensor | None:
-        """The wrapped planner's IG of the last decision, before the cost."""
-        return self.planner.last_information_gain
-
-    def _score(self, decision: Decision) -> Tensor:
-        cost = decision.require_travel_cost(self.name)
-        utilities = self.planner._score(decision)
-        if self.eta == 0:
-            return utilities  # and not 0 · inf = NaN for unreachable candidates
-        return utilities - self.eta * cost
+    def evaluate(self, inputs: ScoringInputs) -> Scores:
+        penalty = self.penalty(inputs, self.name)  # [A]; raises before any work without costs
+        scores = self.planner.evaluate(inputs)
+        return Scores(scores.utilities - penalty, scores.information_gain)
 
 
 class TravelCost(Planner):
@@ -61,8 +86,8 @@ class TravelCost(Planner):
 
     name = "nearest"
 
-    def _score(self, decision: Decision) -> Tensor:
-        return 0.0 - decision.require_travel_cost(self.name)
+    def evaluate(self, inputs: ScoringInputs) -> Scores:
+        return Scores(0.0 - inputs.require_travel_cost(self.name))
 
 
 @dataclass(frozen=True)

@@ -167,7 +167,7 @@ class Explorer:
         start = time.perf_counter()
         costs = self.env.travel_costs(self.state.position)
         pf = self.filter
-        utilities = self.planner.score(
+        scores = self.planner.score(
             pf.model,
             pf.state,
             self.given_candidates,
@@ -175,9 +175,9 @@ class Explorer:
             generator=self.generator,
             travel_cost=torch.as_tensor(costs, device=pf.device, dtype=pf.dtype),
         )
+        utilities = scores.utilities
         mask = torch.as_tensor(allowed, device=utilities.device)
         index = self.planner.select(utilities, mask)
-        information_gain = getattr(self.planner, "last_information_gain", None)
         decision = Decision(
             index=index,
             position=self.env.candidates[index].copy(),
@@ -185,7 +185,7 @@ class Explorer:
             travel_cells=float(costs[index]),
             travel_m=float(costs[index] * self.env.map.resolution),
             utilities=torch.where(mask, utilities, torch.full_like(utilities, -torch.inf)),
-            information_gain=information_gain,
+            information_gain=scores.information_gain,
             allowed=allowed,
             seconds=time.perf_counter() - start,
         )

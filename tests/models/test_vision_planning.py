@@ -69,7 +69,7 @@ def two_particles(model: SpatialConceptModel, looks_alike: bool = False):
 def ig(model, state, form="conditional", seed=0, J=300):
     planner = InformationGain(form, J, normalise=True)
     generator = torch.Generator().manual_seed(seed)
-    return planner.score(model, state, {"position": CANDIDATES}, generator=generator)
+    return planner.score(model, state, {"position": CANDIDATES}, generator=generator).utilities
 
 
 def test_information_gain_scores_candidates_with_vision_sampled(monkeypatch):
@@ -102,7 +102,9 @@ def test_information_gain_counts_what_the_robot_would_see():
 def test_entropy_planner_takes_vision_too():
     model = build(VisionFeatures(CLASSES, 0.1))
     generator = torch.Generator().manual_seed(0)
-    value = EntropyPlanner(num_pseudo=4).score(
-        model, two_particles(model), {"position": CANDIDATES}, generator=generator
+    value = (
+        EntropyPlanner(num_pseudo=4)
+        .score(model, two_particles(model), {"position": CANDIDATES}, generator=generator)
+        .utilities
     )
     assert value.shape == (3,) and torch.isfinite(value).all()

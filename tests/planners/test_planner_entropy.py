@@ -150,14 +150,16 @@ def test_restricted_algorithm_3_is_algorithm_2_plus_what_the_position_reveals(sm
     planner = EntropyPlanner(
         parameters=False, assignment="exclude", weighting="bayes", mode="exact", normalise=True
     )
-    utilities = planner.score(model, state, {"position": candidates}, weights=weights)
+    utilities = planner.score(model, state, {"position": candidates}, weights=weights).utilities
     groups = history_groups(state)
     for a in range(len(candidates)):
         x = candidates[a : a + 1]
         terms = model.log_joint(state.n_ci, state.stats, {"position": x})
         q = torch.softmax(weights.log() + torch.logsumexp(terms.flatten(-2), -1), 0)
-        ig = InformationGain("conditional", mode="exact", normalise=True).score(
-            model, state, {"position": x}, weights=q
+        ig = (
+            InformationGain("conditional", mode="exact", normalise=True)
+            .score(model, state, {"position": x}, weights=q)
+            .utilities
         )
         expected = (
             ig
@@ -171,15 +173,17 @@ def test_restricted_algorithm_3_is_algorithm_2_plus_what_the_position_reveals(sm
 def test_sampling_mode_agrees_with_exact_mode(small, assignment):
     model, state, weights, candidates = small
     cand = {"position": candidates[:4]}
-    exact = EntropyPlanner(assignment=assignment, mode="exact", normalise=True).score(
-        model, state, cand, weights=weights
+    exact = (
+        EntropyPlanner(assignment=assignment, mode="exact", normalise=True)
+        .score(model, state, cand, weights=weights)
+        .utilities
     )
     planner = EntropyPlanner(5, assignment=assignment, normalise=True)
     draws = torch.stack(
         [
             planner.score(
                 model, state, cand, weights=weights, generator=torch.Generator().manual_seed(s)
-            )
+            ).utilities
             for s in range(24)
         ]
     )
@@ -222,8 +226,8 @@ def test_both_algorithms_choose_the_disputed_place():
     state = two_hypotheses_state(model)
     candidates = {"position": torch.tensor([[2.0, 0.0], [-2.0, 0.0], [0.0, 5.0]], dtype=DTYPE)}
     generator = torch.Generator().manual_seed(0)
-    ig = InformationGain().score(model, state, candidates, generator=generator)
-    entropy = EntropyPlanner().score(model, state, candidates, generator=generator)
+    ig = InformationGain().score(model, state, candidates, generator=generator).utilities
+    entropy = EntropyPlanner().score(model, state, candidates, generator=generator).utilities
     assert InformationGain().select(ig) == 1 == EntropyPlanner().select(entropy)
     # the disagreement is at most one bit of hypothesis (J log 2); elsewhere next to nothing
     assert 0.5 * 10 * math.log(2) < float(ig[1]) < 10 * math.log(2)
@@ -249,10 +253,10 @@ def test_rank_correlation_of_the_two_algorithms_on_random_small_states():
         observations, candidates = random_observations(seed)
         state = filtered_state(model, observations, 100, seed)
         cand = {"position": candidates}
-        bayes = InformationGain("bayes", mode="exact").score(model, state, cand)
-        paper = InformationGain("paper", mode="exact").score(model, state, cand)
-        rho_restricted.append(spearmanr(bayes, restricted.score(model, state, cand))[0])
-        rho_literal.append(spearmanr(paper, literal.score(model, state, cand))[0])
+        bayes = InformationGain("bayes", mode="exact").score(model, state, cand).utilities
+        paper = InformationGain("paper", mode="exact").score(model, state, cand).utilities
+        rho_restricted.append(spearmanr(bayes, restricted.score(model, state, cand).utilities)[0])
+        rho_literal.append(spearmanr(paper, literal.score(model, state, cand).utilities)[0])
     assert np.mean(rho_restricted) > 0.3
     assert np.mean(np.array(rho_restricted) > 0) > 0.6
     assert abs(np.mean(rho_literal)) < 0.3  # the documented disagreement

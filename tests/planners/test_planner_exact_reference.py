@@ -72,7 +72,7 @@ def replicates(model):
                         {"position": CANDIDATES},
                         weights=pf.weights(),
                         generator=generator,
-                    )
+                    ).utilities
                 )
     return {form: {mode: torch.stack(v) for mode, v in d.items()} for form, d in out.items()}
 
@@ -82,7 +82,7 @@ def test_exact_mode_on_the_enumerated_posterior_is_the_limit(model, exact, form)
     state, limits = exact
     for max_elements in (2**22, 500):  # one chunk, and many chunks over candidates/particles
         planner = InformationGain(form, mode="exact", normalise=True, max_elements=max_elements)
-        value = planner.score(model, state, {"position": CANDIDATES})
+        value = planner.score(model, state, {"position": CANDIDATES}).utilities
         torch.testing.assert_close(value, limits[form], rtol=1e-9, atol=1e-12)
 
 

@@ -36,7 +36,11 @@ def log_px(model, state, x):
 def test_conditional_and_bayes_are_never_negative(seed):
     model, state, candidates = random_state(seed)
     for form in ("conditional", "bayes"):
-        value = InformationGain(form, mode="exact").score(model, state, {"position": candidates})
+        value = (
+            InformationGain(form, mode="exact")
+            .score(model, state, {"position": candidates})
+            .utilities
+        )
         assert (value >= -1e-12).all(), (form, value.min())
 
 
@@ -47,11 +51,11 @@ def test_bayes_is_conditional_under_q_plus_kl(seed):
     w = state.normalized_weights()
     bayes = InformationGain("bayes", mode="exact", normalise=True)
     conditional = InformationGain("conditional", mode="exact", normalise=True)
-    all_bayes = bayes.score(model, state, {"position": candidates})
+    all_bayes = bayes.score(model, state, {"position": candidates}).utilities
     for a in range(0, 30, 6):
         x = candidates[a : a + 1]
         q = torch.softmax(w.log() + log_px(model, state, x[0]), 0)
-        under_q = conditional.score(model, state, {"position": x}, weights=q)
+        under_q = conditional.score(model, state, {"position": x}, weights=q).utilities
         expected = float(under_q) + kl(q, w)
         assert float(all_bayes[a]) == pytest.approx(expected, rel=1e-9, abs=1e-12)
 
@@ -61,7 +65,9 @@ def test_paper_is_negative_where_particles_disagree_on_the_position():
     model, state, _ = random_state(0)
     far = torch.tensor([[40.0, -40.0]], dtype=DTYPE)
     values = {
-        form: float(InformationGain(form, mode="exact").score(model, state, {"position": far}))
+        form: float(
+            InformationGain(form, mode="exact").score(model, state, {"position": far}).utilities
+        )
         for form in ("paper", "conditional", "bayes")
     }
     assert values["paper"] < 0 < values["bayes"]
@@ -81,8 +87,10 @@ def test_nothing_sampled_gives_the_closed_forms():
     expected = {"paper": -kl(w, q), "conditional": 0.0, "bayes": kl(q, w)}
     for form, value in expected.items():
         for mode in ("exact", "sample"):
-            got = InformationGain(form, 3, mode=mode, normalise=True).score(
-                model, state, given, generator=torch.Generator().manual_seed(0)
+            got = (
+                InformationGain(form, 3, mode=mode, normalise=True)
+                .score(model, state, given, generator=torch.Generator().manual_seed(0))
+                .utilities
             )
             assert float(got) == pytest.approx(value, rel=1e-9, abs=1e-12), (form, mode)
 
@@ -92,8 +100,10 @@ def test_exact_mode_matches_brute_force_on_a_filter_state(form):
     """Any particle set: the exact mode is the brute-force sum over the vocabulary."""
     model, state, candidates = random_state(2)
     w = torch.rand(state.num_particles, generator=torch.Generator().manual_seed(5), dtype=DTYPE)
-    value = InformationGain(form, mode="exact", normalise=True).score(
-        model, state, {"position": candidates[:6]}, weights=w
+    value = (
+        InformationGain(form, mode="exact", normalise=True)
+        .score(model, state, {"position": candidates[:6]}, weights=w)
+        .utilities
     )
     reference = [brute_force_ig(model, state, {"position": x}, form, w) for x in candidates[:6]]
     torch.testing.assert_close(value, torch.tensor(reference, dtype=DTYPE), rtol=1e-9, atol=1e-12)
@@ -105,11 +115,15 @@ def test_sampling_agrees_with_exact_within_monte_carlo_error(sampler):
     model, state, candidates = random_state(3)
     cand = {"position": candidates[:8]}
     for form in ("paper", "conditional", "bayes"):
-        exact = InformationGain(form, mode="exact", normalise=True).score(model, state, cand)
+        exact = (
+            InformationGain(form, mode="exact", normalise=True).score(model, state, cand).utilities
+        )
         planner = InformationGain(form, 50, sampler=sampler, normalise=True)
         draws = torch.stack(
             [
-                planner.score(model, state, cand, generator=torch.Generator().manual_seed(s))
+                planner.score(
+                    model, state, cand, generator=torch.Generator().manual_seed(s)
+                ).utilities
                 for s in range(12)
             ]
         )
@@ -121,20 +135,24 @@ def test_scale_is_the_sum_over_pseudo_observations():
     """Without normalise the IG is J times the per-observation value (the paper's scale)."""
     model, state, candidates = random_state(0)
     cand = {"position": candidates[:5]}
-    per_observation = InformationGain("paper", 7, mode="exact", normalise=True).score(
-        model, state, cand
+    per_observation = (
+        InformationGain("paper", 7, mode="exact", normalise=True)
+        .score(model, state, cand)
+        .utilities
     )
-    summed = InformationGain("paper", 7, mode="exact").score(model, state, cand)
+    summed = InformationGain("paper", 7, mode="exact").score(model, state, cand).utilities
     torch.testing.assert_close(summed, 7 * per_observation)
 
 
 def test_chunking_does_not_change_the_exact_value():
     model, state, candidates = random_state(1)
     cand = {"position": candidates}
-    big = InformationGain("bayes", mode="exact").score(model, state, cand)
+    big = InformationGain("bayes", mode="exact").score(model, state, cand).utilities
     for max_elements in (1, 97, 5000):
-        small = InformationGain("bayes", mode="exact", max_elements=max_elements).score(
-            model, state, cand
+        small = (
+            InformationGain("bayes", mode="exact", max_elements=max_elements)
+            .score(model, state, cand)
+            .utilities
         )
         torch.testing.assert_close(small, big, rtol=1e-10, atol=1e-12)
 
@@ -143,8 +161,8 @@ def test_sample_mode_is_reproducible_from_the_generator():
     model, state, candidates = random_state(2)
     cand = {"position": candidates[:4]}
     planner = InformationGain("paper", sampler="component")
-    first = planner.score(model, state, cand, generator=torch.Generator().manual_seed(9))
-    again = planner.score(model, state, cand, generator=torch.Generator().manual_seed(9))
+    first = planner.score(model, state, cand, generator=torch.Generator().manual_seed(9)).utilities
+    again = planner.score(model, state, cand, generator=torch.Generator().manual_seed(9)).utilities
     torch.testing.assert_close(first, again, rtol=0, atol=0)
 
 
@@ -171,7 +189,9 @@ def test_forms_are_sums_of_kl_divergences():
             "paper": float(w @ kl_q) - kl(w, q),
         }
         for form, value in expected.items():
-            got = InformationGain(form, mode="exact", normalise=True).score(
-                model, state, {"position": x[None]}
+            got = (
+                InformationGain(form, mode="exact", normalise=True)
+                .score(model, state, {"position": x[None]})
+                .utilities
             )
             assert float(got) == pytest.approx(value, rel=1e-9, abs=1e-12), form

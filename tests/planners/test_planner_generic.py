@@ -37,7 +37,7 @@ def state_with_flag(attach: str, seed: int = 0):
 def test_units_follow_the_attachments(attach, units):
     model, state, _ = state_with_flag(attach)
     tables = PseudoObservationTables(model, state, ["position"])
-    assert tables.units == units
+    assert tables.units.name == units
     assert tables.U <= state.num_particles * tables.M
 
 
@@ -45,8 +45,10 @@ def test_units_follow_the_attachments(attach, units):
 @pytest.mark.parametrize("form", ["paper", "conditional", "bayes"])
 def test_exact_mode_with_a_third_modality_matches_brute_force(attach, form):
     model, state, candidates = state_with_flag(attach)
-    value = InformationGain(form, mode="exact", normalise=True).score(
-        model, state, {"position": candidates}
+    value = (
+        InformationGain(form, mode="exact", normalise=True)
+        .score(model, state, {"position": candidates})
+        .utilities
     )
     reference = [brute_force_ig(model, state, {"position": x}, form) for x in candidates]
     torch.testing.assert_close(value, torch.tensor(reference, dtype=DTYPE), rtol=1e-9, atol=1e-12)
@@ -59,11 +61,13 @@ def test_component_sampling_with_a_third_modality_agrees_with_exact(attach, samp
     (l, k)): the mean of 10 seeds within 3 standard errors of the exact sum."""
     model, state, candidates = state_with_flag(attach, seed=1)
     cand = {"position": candidates}
-    exact = InformationGain("paper", mode="exact", normalise=True).score(model, state, cand)
+    exact = (
+        InformationGain("paper", mode="exact", normalise=True).score(model, state, cand).utilities
+    )
     planner = InformationGain("paper", 40, sampler=sampler, normalise=True)
     draws = torch.stack(
         [
-            planner.score(model, state, cand, generator=torch.Generator().manual_seed(s))
+            planner.score(model, state, cand, generator=torch.Generator().manual_seed(s)).utilities
             for s in range(10)
         ]
     )
@@ -73,8 +77,10 @@ def test_component_sampling_with_a_third_modality_agrees_with_exact(attach, samp
 
 def test_the_entropy_planner_takes_the_third_modality():
     model, state, candidates = state_with_flag("i")
-    utilities = EntropyPlanner(2).score(
-        model, state, {"position": candidates}, generator=torch.Generator().manual_seed(0)
+    utilities = (
+        EntropyPlanner(2)
+        .score(model, state, {"position": candidates}, generator=torch.Generator().manual_seed(0))
+        .utilities
     )
     assert utilities.shape == (6,) and torch.isfinite(utilities).all()
 
@@ -109,9 +115,11 @@ def test_given_modalities_on_either_index(attach, given, units):
         batch["door"] = torch.tensor([1.0, 0.0, 1.0, 0.0, 1.0, 0.0], dtype=DTYPE)
     else:
         batch["words"] = torch.eye(3, dtype=DTYPE)[[0, 1, 2, 0, 1, 2]]
-    assert PseudoObservationTables(model, state, given).units == units
+    assert PseudoObservationTables(model, state, given).units.name == units
     for form in ("paper", "conditional", "bayes"):
-        value = InformationGain(form, mode="exact", normalise=True).score(model, state, batch)
+        value = (
+            InformationGain(form, mode="exact", normalise=True).score(model, state, batch).utilities
+        )
         reference = [
             brute_force_ig(model, state, {name: x[a] for name, x in batch.items()}, form)
             for a in range(6)

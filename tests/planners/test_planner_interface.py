@@ -15,7 +15,6 @@ from spcoae_torch.planners import (
     TravelCost,
     WithTravelCost,
     make_planner,
-    planner_names,
     select,
 )
 
@@ -36,7 +35,7 @@ def scores(planner, setting, seed=0):
         candidates,
         generator=torch.Generator().manual_seed(seed),
         travel_cost=cost,
-    )
+    ).utilities
 
 
 # -- selection -----------------------------------------------------------------------------------
@@ -74,17 +73,19 @@ def test_eta_zero_keeps_unreachable_candidates_finite(setting):
     cost = cost.clone()
     cost[2] = float("inf")
     planner = WithTravelCost(InformationGain(mode="exact"), eta=0.0)
-    utilities = planner.score(model, state, candidates, travel_cost=cost)
+    utilities = planner.score(model, state, candidates, travel_cost=cost).utilities
     assert torch.isfinite(utilities).all()
     with_eta = WithTravelCost(InformationGain(mode="exact"), eta=0.005)
-    assert with_eta.score(model, state, candidates, travel_cost=cost)[2] == -float("inf")
+    assert with_eta.score(model, state, candidates, travel_cost=cost).utilities[2] == -float("inf")
 
 
 def test_cost_is_subtracted_with_its_weight(setting):
     model, state, candidates, cost = setting
     ig = InformationGain(mode="exact")
-    base = ig.score(model, state, candidates)
-    wrapped = WithTravelCost(ig, eta=0.005).score(model, state, candidates, travel_cost=cost)
+    base = ig.score(model, state, candidates).utilities
+    wrapped = (
+        WithTravelCost(ig, eta=0.005).score(model, state, candidates, travel_cost=cost).utilities
+    )
     torch.testing.assert_close(wrapped, base - 0.005 * cost)
 
 
@@ -120,14 +121,7 @@ def test_ig_min_is_minus_ig(setting):
     )
 
 
-# -- registry ------------------------------------------------------------------------------------
-def test_every_name_builds_and_scores(setting):
-    for name in planner_names():
-        options = {"num_pseudo": 2} if name.startswith(("ig", "entropy")) else {}
-        utilities = scores(make_planner(name, **options), setting)
-        assert utilities.shape == (5,) and not torch.isnan(utilities).any(), name
-
-
+# -- registry (every registered planner: test_planner_battery.py) ---------------------------------
 def test_registry_routes_options():
     planner = make_planner("ig-cost", form="conditional", eta=0.01, mode="exact")
     assert isinstance(planner, WithTravelCost) and planner.eta == 0.01
@@ -219,7 +213,9 @@ def test_exact_mode_needs_a_finite_support():
     with pytest.raises(ValueError, match="finite support"):
         InformationGain(mode="exact").score(model, state, {"position": CANDIDATES})
     # the sampling mode draws through the component instead
-    u = InformationGain().score(
-        model, state, {"position": CANDIDATES}, generator=torch.Generator().manual_seed(0)
+    u = (
+        InformationGain()
+        .score(model, state, {"position": CANDIDATES}, generator=torch.Generator().manual_seed(0))
+        .utilities
     )
     assert torch.isfinite(u).all()
