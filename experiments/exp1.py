@@ -45,8 +45,10 @@ def plan_exp1(
     pseudo: int = 10,
     steps: int | None = None,
     device: str = "cpu",
+    settings: Sequence[str] = (),
 ) -> list[Run]:
-    """Every run of the experiment, home by home, method by method, trial by trial."""
+    """Every run of the experiment, home by home, method by method, trial by trial;
+    ``settings`` (``PATH=VALUE``, ``--set``) change every run's configuration."""
     if trials < 1:
         raise UserError(f"--trials must be >= 1, got {trials}")
     runs = []
@@ -60,7 +62,7 @@ def plan_exp1(
                     steps=steps,
                     filter={"device": device},
                     seed=trial,
-                )
+                ).replace(settings)
                 folder = run_folder(out, home, method.folder, trial)
                 runs.append(Run(home, method.folder, trial, folder, config))
     return runs
@@ -82,6 +84,7 @@ def run_exp1(
     progress: bool = True,
     aggregate_only: bool = False,
     pictures: bool = True,
+    settings: Sequence[str] = (),
 ) -> list[dict[str, Any]]:
     """Run (or resume) Experiment I into ``out`` and write its outputs; returns the table rows.
 
@@ -103,6 +106,7 @@ def run_exp1(
         pseudo=pseudo,
         steps=steps,
         device=device,
+        settings=settings,
     )
     for run in runs:
         status(run)  # a folder holding other settings is refused before anything is written
@@ -115,6 +119,7 @@ def run_exp1(
         "particles": particles,
         "pseudo": pseudo,
         "steps": steps,
+        "settings": list(settings),
         "seeds": "trial k has seed k for every method and home",
     }
     (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")

@@ -30,6 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from spcoae_torch.exploration.config import configure  # noqa: E402
 from spcoae_torch.exploration.explorer import Explorer, Step  # noqa: E402
 from spcoae_torch.exploration.monitor import LearnedView, learned_view  # noqa: E402
 from spcoae_torch.exploration.run_store import RunFolder  # noqa: E402
@@ -118,6 +119,7 @@ def run_experiment2(
     overwrite: bool = False,
     progress: bool = True,
     tensorboard: bool = True,
+    settings: Sequence[str] = (),
 ) -> dict[str, Any]:
     """Run Experiment II into ``out`` and write its figures; returns ``experiment2.json``.
 
@@ -144,7 +146,7 @@ def run_experiment2(
         if not seen:
             seen.append(explorer)
 
-    config = dict(
+    config = configure(
         env=home,
         mode=mode,
         planner=planner,
@@ -156,7 +158,7 @@ def run_experiment2(
         hyper="experiment2",
         revisits=True,
         pseudo_length="observed",
-    )
+    ).replace(settings)
     summary = explore(
         out,
         config,

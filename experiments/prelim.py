@@ -103,6 +103,7 @@ def plan_prelim(
     mode: str = "grid",
     steps: int | None = None,
     device: str = "cpu",
+    settings: Sequence[str] = (),
 ) -> list[Run]:
     """Every run: pattern by pattern, trial by trial (seed = trial)."""
     if trials < 1:
@@ -124,7 +125,7 @@ def plan_prelim(
                 steps=steps,
                 filter={"device": device},
                 seed=trial,
-            )
+            ).replace(settings)
             runs.append(Run(home, pattern, trial, run_folder(out, home, pattern, trial), config))
     return runs
 
@@ -261,6 +262,7 @@ def run_prelim(
     progress: bool = True,
     aggregate_only: bool = False,
     pictures: bool = True,
+    settings: Sequence[str] = (),
 ) -> list[dict[str, Any]]:
     """Run (or resume) the preliminary experiment into ``out``; returns the table's rows.
 
@@ -271,7 +273,15 @@ def run_prelim(
     homes = [Home(safe_name(str(home)), str(home))]  # one environment spec, as --env takes
     letters = parse_patterns(patterns)
     runs = plan_prelim(
-        out, homes[0], letters, trials=trials, method=method, mode=mode, steps=steps, device=device
+        out,
+        homes[0],
+        letters,
+        trials=trials,
+        method=method,
+        mode=mode,
+        steps=steps,
+        device=device,
+        settings=settings,
     )
     out = Path(out)
     for run in runs:
@@ -284,6 +294,7 @@ def run_prelim(
         "method": method,
         "mode": mode,
         "steps": steps,
+        "settings": list(settings),
         "seeds": "trial k has seed k for every pattern",
     }
     (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")

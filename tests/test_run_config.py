@@ -176,3 +176,25 @@ def test_set_reaches_the_run(tmp_path):
     assert code == 0
     stored = RunConfig.from_dict(json.loads((out / "config.json").read_text()))
     assert stored.hyper.alpha == 0.25 and stored.filter.resampling == "systematic"
+
+
+def test_experiment_settings_reach_every_run(tmp_path):
+    from spcoae_torch.experiments.exp1 import plan_exp1
+    from spcoae_torch.experiments.homes import resolve_homes
+    from spcoae_torch.experiments.methods import parse_methods
+
+    runs = plan_exp1(
+        tmp_path,
+        resolve_homes("home=default:11"),
+        parse_methods("ig:bayes,random"),
+        trials=2,
+        pseudo=3,
+        settings=["hyper.gamma=0.5", "filter.resampling=residual"],
+    )
+    assert len(runs) == 4
+    assert {(r.config.hyper.gamma, r.config.filter.resampling) for r in runs} == {
+        (0.5, "residual")
+    }
+    assert [r.config.planner.name for r in runs] == ["ig", "ig", "random", "random"]
+    assert runs[0].config.planner.options.num_pseudo == 3  # the experiment's J
+    assert [r.config.seed for r in runs] == [0, 1, 0, 1]

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from spcoae_torch.cli.options import add_run_settings, apply_data_root
+from spcoae_torch.envs import MODES
 from spcoae_torch.errors import UserError
 
 
@@ -26,14 +28,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "generated homes), home=SPEC (one environment spec, e.g. home=default:11), or a "
         "comma-separated list of these",
     )
-    p.add_argument("--mode", choices=["grid", "spoken", "teaching"], default="grid")
+    p.add_argument("--mode", choices=MODES, default="grid")
     p.add_argument("--trials", type=int, default=10, help="trials per home (default 10)")
     p.add_argument(
         "--methods",
         default="ig,ig-cost,random,nearest,ig-min",
-        help="comma-separated PLANNER[:FORM][+MODALITY][@R=N][@J=N][@eta=X][@sampler=S], e.g. "
-        "ig:bayes, entropy@R=100, random+vision (default: the paper's five, "
-        "ig,ig-cost,random,nearest,ig-min)",
+        help="comma-separated PLANNER[:FORM][+MODALITY][@KEY=VALUE]...: any registered "
+        "planner; @R=N sets the particles, any other key one of the planner's options (J, "
+        "eta, sampler, ...), e.g. ig:bayes, entropy@R=100, ig-cost@J=5@eta=0.01, "
+        "random+vision (default: the paper's five, ig,ig-cost,random,nearest,ig-min)",
     )
     p.add_argument("--particles", type=int, default=1000, help="particles R (default 1000)")
     p.add_argument("--pseudo", type=int, default=10, help="pseudo-observations J (default 10)")
@@ -51,6 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-pictures", dest="pictures", action="store_false")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_run_settings(p)
     p.set_defaults(func=run)
 
 
@@ -66,6 +70,7 @@ def run(args: argparse.Namespace) -> int:
     from spcoae_torch.experiments.exp1 import run_exp1
 
     check_counts(args)
+    apply_data_root(args)
     rows = run_exp1(
         args.out,
         homes=args.homes,
@@ -81,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         aggregate_only=args.aggregate_only,
         pictures=args.pictures,
+        settings=args.settings,
     )
     print((args.out / "table.md").read_text(encoding="utf-8"), end="")
     print(f"{args.out}: {sum(r['runs'] for r in rows)} runs aggregated")

@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spcoae_torch.cli.options import add_threads, apply_threads
+from spcoae_torch.cli.options import (
+    add_run_settings,
+    add_threads,
+    apply_data_root,
+    apply_threads,
+)
+from spcoae_torch.envs import MODES
+from spcoae_torch.planners.information_gain import FORMS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -18,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "ig.png, pmi.json, experiment2.json and all of explore's outputs.",
     )
     p.add_argument("--home", default="flat6", help="environment spec (default: flat6)")
-    p.add_argument("--mode", default="grid", choices=["grid", "spoken", "teaching"])
+    p.add_argument("--mode", default="grid", choices=MODES)
     p.add_argument(
         "--sentences",
         type=Path,
@@ -28,9 +35,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--planner", default="ig", help="ig or ig-cost (any planner name works)")
-    p.add_argument(
-        "--ig-form", dest="ig_form", choices=["paper", "conditional", "bayes"], default="paper"
-    )
+    p.add_argument("--ig-form", dest="ig_form", choices=FORMS, default="paper")
     p.add_argument("--particles", type=int, default=1000)
     p.add_argument("--pseudo", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
@@ -53,6 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--out", type=Path, required=True)
+    add_run_settings(p)
     p.set_defaults(func=run)
 
 
@@ -60,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     from spcoae_torch.experiments.exp2 import run_experiment2
 
     apply_threads(args)
+    apply_data_root(args)
     result = run_experiment2(
         args.out,
         home=args.home,
@@ -74,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
         stop_below=args.stop_below,
         overwrite=args.overwrite,
         progress=not args.quiet,
+        settings=args.settings,
     )
     print(
         f"{args.out}: steps={result['steps']}, ari_C_padded={result['ari_C_padded']:.3f}, "

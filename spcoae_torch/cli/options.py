@@ -26,3 +26,32 @@ def apply_threads(args: argparse.Namespace) -> None:
     import torch
 
     torch.set_num_threads(args.threads)
+
+
+def add_run_settings(parser: argparse.ArgumentParser) -> None:
+    """``--set PATH=VALUE`` (any field of every run's configuration) and ``--data-root``."""
+    parser.add_argument(
+        "--set",
+        dest="settings",
+        action="append",
+        default=[],
+        metavar="PATH=VALUE",
+        help="set a field of every run's configuration, e.g. hyper.alpha=0.5 or "
+        "filter.resampling=systematic (repeatable; see spcoae explore --help)",
+    )
+    parser.add_argument(
+        "--data-root",
+        dest="data_root",
+        default=None,
+        metavar="DIR",
+        help="the shared data root (datasets/sigverse_3ldk, datasets/room_sentences); default "
+        "$SPCOAE_DATA, or ../shared in a source checkout",
+    )
+
+
+def apply_data_root(args: argparse.Namespace) -> None:
+    """Use ``--data-root`` (if given) for the SIGVerse homes and the sentence corpus."""
+    if args.data_root is not None:
+        from spcoae_torch.paths import set_data_root
+
+        set_data_root(args.data_root)

@@ -6,6 +6,8 @@ import argparse
 from pathlib import Path
 
 from spcoae_torch.cli.exp1 import check_counts
+from spcoae_torch.cli.options import add_run_settings, apply_data_root
+from spcoae_torch.envs import MODES
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -19,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "with --workers 1 on a quiet machine. Rerunning resumes.",
     )
     p.add_argument("--home", default="3LDK_05", help="one environment spec (default: 3LDK_05)")
-    p.add_argument("--mode", choices=["grid", "spoken", "teaching"], default="grid")
+    p.add_argument("--mode", choices=MODES, default="grid")
     p.add_argument("--trials", type=int, default=10, help="trials per pattern (default 10)")
     p.add_argument(
         "--patterns",
@@ -37,6 +39,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--aggregate-only", action="store_true")
     p.add_argument("--no-pictures", dest="pictures", action="store_false")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_run_settings(p)
     p.set_defaults(func=run)
 
 
@@ -44,6 +47,7 @@ def run(args: argparse.Namespace) -> int:
     from spcoae_torch.experiments.prelim import run_prelim
 
     check_counts(args)
+    apply_data_root(args)
     run_prelim(
         args.out,
         home=args.home,
@@ -57,6 +61,7 @@ def run(args: argparse.Namespace) -> int:
         threads=args.threads,
         progress=not args.quiet,
         aggregate_only=args.aggregate_only,
+        settings=args.settings,
         pictures=args.pictures,
     )
     print((args.out / "table.md").read_text(encoding="utf-8"), end="")

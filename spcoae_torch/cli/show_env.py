@@ -6,6 +6,7 @@ import argparse
 import warnings
 from pathlib import Path
 
+from spcoae_torch.envs import MODES
 from spcoae_torch.envs.loader import SPEC_HELP, load_environment
 
 
@@ -26,7 +27,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", required=True, type=Path, help="the picture to write (PNG...)")
     parser.add_argument(
         "--mode",
-        choices=("grid", "spoken", "teaching"),
+        choices=MODES,
         default="grid",
         help="grid (unique place names), spoken (recorded words) or teaching "
         "(SIGVerse teaching positions as the candidates)",

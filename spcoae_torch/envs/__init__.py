@@ -31,7 +31,7 @@ from spcoae_torch.envs.labels import PlaceLabels, load_labels, save_labels
 from spcoae_torch.envs.loader import SPEC_HELP, load_environment
 from spcoae_torch.envs.occupancy import FREE, OCCUPIED, UNKNOWN, OccupancyMap
 from spcoae_torch.envs.rosmap import load_ros_environment
-from spcoae_torch.envs.sigverse import SigverseHome, home_folders, load_sigverse, read_home
+from spcoae_torch.envs.sigverse import MODES, SigverseHome, home_folders, load_sigverse, read_home
 from spcoae_torch.envs.teacher import Teacher
 from spcoae_torch.envs.travel import TravelGraph, travel_costs, travel_graph, travel_path
 
@@ -39,6 +39,7 @@ __all__ = [
     "DEFAULT_CLEARANCE",
     "DEFAULT_SPACING",
     "FREE",
+    "MODES",
     "OCCUPIED",
     "SPEC_HELP",
     "UNKNOWN",

@@ -33,6 +33,7 @@ from typing import Any
 import yaml
 
 from spcoae_torch.engine import RESAMPLERS, Hyperparameters
+from spcoae_torch.envs import MODES
 from spcoae_torch.errors import UserError
 from spcoae_torch.exploration.modalities import check_modalities
 from spcoae_torch.planners import planner_spec, planners
@@ -44,8 +45,6 @@ VERSION = 2
 PRESETS = {"experiment1": Hyperparameters.experiment1, "experiment2": Hyperparameters.experiment2}
 #: How a person or a program answers "What kind of place is this?".
 TEACHERS = ("simulated", "prompt")
-#: The environment modes.
-MODES = ("grid", "spoken", "teaching")
 
 
 def _positive_int(value: Any, name: str, *, optional: bool = False) -> None:
