@@ -8,6 +8,9 @@ import json
 import networkx as nx
 import numpy as np
 import pytest
+import yaml
+from PIL import Image
+from scipy import ndimage
 from shared_data import HOMES
 
 from spcoae_torch.envs import (
@@ -21,8 +24,10 @@ from spcoae_torch.envs import (
 from spcoae_torch.envs.occupancy import FREE, OCCUPIED
 from spcoae_torch.envs.travel import main_component, nodes_at, travel_graph
 
-#: Measured with the default rule (0.8 m lattice through (0, 0), 0.5 m clearance) and written
-#: into docs/environments.md: grid-mode candidates, teaching points, places with no candidate.
+#: As written in docs/environments.md: grid-mode candidates, teaching points, places with no
+#: candidate. The candidate counts are recomputed from the maps by :func:`lattice_count`
+#: (independent of the package's candidate code) and checked against these; the teaching
+#: points are the number of position files; the places are recorded measurements.
 DOCUMENTED = {
     "3LDK_01": (44, 165, ["bathroom"]),
     "3LDK_02": (29, 150, ["washroom"]),
@@ -30,6 +35,43 @@ DOCUMENTED = {
     "3LDK_04": (37, 150, ["toilet"]),
     "3LDK_05": (52, 165, ["bathroom", "toilet"]),
 }
+
+
+def lattice_count(map_yaml, spacing_cells: int = 8, clearance_cells: int = 5) -> int:
+    """Grid-mode candidates of a home, from the paper's rule, read straight from the map.
+
+    ROS map_server semantics with Pillow and numpy: occupancy p = (255 - v) / 255, free below
+    ``free_thresh``, occupied above ``occupied_thresh``, unknown between; row 0 is the top.
+    The rule: a point every 0.8 m through the world origin, kept when its cell is free and no
+    occupied or unknown cell centre lies within 0.5 m (inclusive; off the map counts as
+    unknown), and reachable through free cells from the first kept point (by increasing y,
+    then x). With 0.1 m cells and an origin on a whole cell all of this is integer arithmetic
+    in cells (0.8 m = 8 cells, 0.5 m = 5 cells), so no rounding decides a point.
+    """
+    meta = yaml.safe_load(map_yaml.read_text())
+    resolution = float(meta["resolution"])
+    ox, oy = (float(v) for v in meta["origin"][:2])
+    assert round(0.8 / resolution) == spacing_cells and round(0.5 / resolution) == clearance_cells
+    assert (ox / resolution).is_integer() and (oy / resolution).is_integer()
+    pixels = np.asarray(Image.open(map_yaml.parent / meta["image"]).convert("L"), dtype=float)
+    p = pixels / 255 if int(meta.get("negate", 0)) else (255 - pixels) / 255
+    free = p < float(meta["free_thresh"])
+    H, W = free.shape
+    r = clearance_cells
+    blocked = np.pad(~free, r, constant_values=True)
+    near = np.zeros_like(free)
+    for dr in range(-r, r + 1):
+        for dc in range(-r, r + 1):
+            if dr * dr + dc * dc <= r * r:
+                near |= blocked[r + dr : r + dr + H, r + dc : r + dc + W]
+    keep = free & ~near
+    # world (0, 0) is the corner of column -ox/res and of row (from the bottom) -oy/res
+    col0, row0 = round(-ox / resolution), round(-oy / resolution)
+    cols = [c for c in range(W) if (c - col0) % spacing_cells == 0]
+    rows_up = [b for b in range(H) if (b - row0) % spacing_cells == 0]
+    kept = [(H - 1 - b, c) for b in rows_up for c in cols if keep[H - 1 - b, c]]
+    components, _ = ndimage.label(free)  # 4-connected (a diagonal step needs both sides free)
+    return sum(components[cell] == components[kept[0]] for cell in kept) if kept else 0
 
 
 # ---------------------------------------------------------------------- a home written here
@@ -82,7 +124,7 @@ def test_grid_spoken_and_teaching_modes_of_a_written_home(tmp_path):
     root, folder = fake_home(tmp_path)
     grid = load_environment("3LDK_99", data_root=root)
     # the lattice keeps x = -2.35, -1.55 (room 0), 0.05 (room 1), 1.65 (room 2) at three y
-    assert grid.n_candidates == 12
+    assert grid.n_candidates == 12 == lattice_count(folder / "map" / "s3LDK_99.yaml")
     expected = np.digitize(grid.candidates[:, 0], [-1.0, 1.0])
     np.testing.assert_array_equal(np.bincount(expected), [6, 3, 3])
     np.testing.assert_array_equal(grid.place_of, expected)
@@ -139,7 +181,8 @@ def test_grid_mode_counts_and_geodesic_places(shared_home):
         env = load_sigverse(home.folder)
     count, _, empty = DOCUMENTED[home.name]
     print(f"{home.name}: grid mode {env.n_candidates} candidates, no candidate in {empty}")
-    assert env.n_candidates == count
+    (map_yaml,) = (home.folder / "map").glob("*.yaml")
+    assert env.n_candidates == lattice_count(map_yaml) == count
     assert env.info["places_without_candidates"] == empty
     assert set(env.place_names) == set(home.place_names) - set(empty)
     assert all(env.words[a] == [env.place_names[p]] for a, p in enumerate(env.place_of))
