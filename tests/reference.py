@@ -95,3 +95,64 @@ def dirichlet_multinomial_log_evidence(counts: np.ndarray, alpha) -> float:
         - gammaln(alpha.sum() + counts.sum())
         + (gammaln(alpha + counts) - gammaln(alpha)).sum()
     )
+
+
+def restricted_growth_strings(n: int):
+    """Every partition of ``n`` items as its canonical label sequence (first use order)."""
+    if n == 0:
+        yield ()
+        return
+    for head in restricted_growth_strings(n - 1):
+        for label in range((max(head) + 2) if head else 1):
+            yield (*head, label)
+
+
+def _falling(n: int, k: int) -> float:
+    """log n! / (n - k)!: the labellings of ``k`` blocks with ``n`` labels."""
+    return float(gammaln(n + 1) - gammaln(n - k + 1)) if k <= n else -np.inf
+
+
+def partition_log_evidence(
+    xs, words, *, L, K, alpha, gamma, beta, m0, kappa0, V0, nu0, vocabulary_growing=True
+) -> float:
+    """Exact log p(X) of one-word observations by enumerating partitions, not labels.
+
+    The joint of a labelled assignment (C_1:N, i_1:N) depends only on the partition of the
+    observations by C and the one by i (the priors are symmetric), so log p(X) is the
+    logsumexp over pairs of partitions of the representative's log joint plus the log number
+    of its labellings, L!/(L - |C|)! K!/(K - |i|)!: Bell(N)² terms instead of (L K)^N, so the
+    README's example (N = 6, L = K = 10) is exact. ``words [N]`` are word ids; with
+    ``vocabulary_growing`` the word predictive of observation n is (t_lg + β)/(t_l + G_n β)
+    with G_n the number of word types heard up to and including n (the package's online
+    vocabulary), else G is the number of word types overall.
+    """
+    xs = np.asarray(xs, float)
+    words = list(words)
+    N = len(xs)
+    G_final = len(set(words))
+    sizes = [len(set(words[: n + 1])) if vocabulary_growing else G_final for n in range(N)]
+    niw = {}
+    terms = []
+    for c in restricted_growth_strings(N):
+        c_arr = np.array(c)
+        n_c = max(c) + 1
+        log_c = dirichlet_sequence_log_prob(c_arr, L, alpha)
+        log_w, t_lg, t_l = 0.0, {}, {}
+        for n in range(N):
+            l, g = c[n], words[n]
+            log_w += np.log((t_lg.get((l, g), 0) + beta) / (t_l.get(l, 0) + sizes[n] * beta))
+            t_lg[(l, g)] = t_lg.get((l, g), 0) + 1
+            t_l[l] = t_l.get(l, 0) + 1
+        for i in restricted_growth_strings(N):
+            i_arr = np.array(i)
+            n_i = max(i) + 1
+            log_i = sum(dirichlet_sequence_log_prob(i_arr[c_arr == l], K, gamma) for l in set(c))
+            log_x = 0.0
+            for k in range(n_i):
+                members = tuple(np.flatnonzero(i_arr == k))
+                if members not in niw:
+                    niw[members] = niw_log_marginal(xs[list(members)], m0, kappa0, V0, nu0)
+                log_x += niw[members]
+            count = _falling(L, n_c) + _falling(K, n_i)
+            terms.append(log_c + log_i + log_w + log_x + count)
+    return float(logsumexp(terms))
