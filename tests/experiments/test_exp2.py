@@ -1,29 +1,55 @@
-"""A miniature of Experiment II: outputs, revisits, a vocabulary grown online."""
+"""A miniature of Experiment II: outputs, revisits, a vocabulary grown online.
+
+It reads the room-sentence corpus from the shared data. Where the corpus is absent the
+experiment falls back to the built-in sentences with a ``SentenceWarning``; with
+``SPCOAE_REQUIRE_DATA`` set (as in CI) that fallback is an error here, as a missing SIGVerse
+home is (tests/shared_data.py), so the test cannot pass silently without the corpus.
+"""
 
 from __future__ import annotations
 
 import json
+import warnings
 
 import pytest
 import torch
+from shared_data import data_required, need
 
 from spcoae_torch.experiments.exp2 import run_experiment2, stopping_step
+from spcoae_torch.language.sentences import CORPUS_FILE, SentenceWarning, load_sentences
+from spcoae_torch.paths import room_sentences_root
 
 
 @pytest.fixture(scope="module")
 def mini(tmp_path_factory):
     torch.set_num_threads(1)
+    if data_required():
+        need(room_sentences_root() / CORPUS_FILE, "the room-sentence corpus")
     out = tmp_path_factory.mktemp("exp2") / "run"
-    result = run_experiment2(
-        out,
-        steps=15,
-        particles=40,
-        pseudo=3,
-        snapshots=(5, 10, 15),
-        progress=False,
-        tensorboard=False,
-    )
+    with warnings.catch_warnings():
+        if data_required():  # the built-in sentences must not stand in for the corpus
+            warnings.simplefilter("error", SentenceWarning)
+        result = run_experiment2(
+            out,
+            steps=15,
+            particles=40,
+            pseudo=3,
+            snapshots=(5, 10, 15),
+            progress=False,
+            tensorboard=False,
+        )
     return out, result
+
+
+def test_the_sentences_said_are_the_corpus_s(mini):
+    """Every sentence heard is a caption of the real corpus (not of the built-in set)."""
+    out, _ = mini
+    corpus_file = need(room_sentences_root() / CORPUS_FILE, "the room-sentence corpus")
+    corpus = load_sentences(corpus_file.parent, fallback=False)
+    assert not corpus.builtin
+    captions = {c.text for room in corpus.captions.values() for c in room}
+    log = [json.loads(line) for line in open(out / "observations.jsonl")]
+    assert log and all(r["sentence"] in captions for r in log)
 
 
 def test_outputs(mini):
