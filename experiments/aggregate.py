@@ -32,7 +32,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from spcoae_torch.experiments.curves import METRICS, curve_columns, curve_rows, curves_figure  # noqa: E402
-from spcoae_torch.experiments.homes import Home, quiet_environment  # noqa: E402
+from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density, Home, quiet_environment  # noqa: E402
 from spcoae_torch.experiments.methods import Method  # noqa: E402
 from spcoae_torch.experiments.pictures import comparison_figure, representative  # noqa: E402
 from spcoae_torch.experiments.place_pairs import (  # noqa: E402
@@ -151,11 +151,11 @@ def write_efficiency(results, methods, out: Path) -> list[dict]:
     return rows
 
 
-def write_pictures(results, methods, homes, mode: str, out: Path) -> None:
+def write_pictures(results, methods, homes, mode: str, out: Path, density: Density) -> None:
     """``pictures/<home>.png``: the ideal concepts and a representative run per method."""
     (out / "pictures").mkdir(parents=True, exist_ok=True)
     for home in homes:
-        env = quiet_environment(home.spec, mode)
+        env = quiet_environment(home.spec, mode, density)
         panels = []
         for method in methods:
             runs = select(results, home=home.name, group=method.folder)
@@ -180,6 +180,7 @@ def aggregate(
     out: str | Path,
     mode: str = "grid",
     pictures: bool = True,
+    density: Density = PAPERS_DENSITY,
 ) -> list[dict]:
     """Write every output of Experiment I into ``out``; returns the table's rows."""
     out = Path(out)
@@ -187,9 +188,9 @@ def aggregate(
     rows = write_tables(results, methods, homes, out)
     write_curves(results, methods, homes, out)
     write_efficiency(results, methods, out)
-    pairs = place_pair_rows(results, methods, homes, mode)
+    pairs = place_pair_rows(results, methods, homes, mode, density)
     write_csv(out / "place_pairs.csv", pairs, PAIR_COLUMNS)
     write_csv(out / "place_pairs_summary.csv", summary_rows(pairs, methods), SUMMARY_COLUMNS)
     if pictures:
-        write_pictures(results, methods, homes, mode, out)
+        write_pictures(results, methods, homes, mode, out, density)
     return rows

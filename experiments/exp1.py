@@ -24,7 +24,7 @@ from typing import Any
 
 from spcoae_torch.errors import UserError
 from spcoae_torch.experiments.aggregate import aggregate
-from spcoae_torch.experiments.homes import Home, resolve_homes
+from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density, Home, resolve_homes
 from spcoae_torch.experiments.methods import PAPER_METHODS, Method, parse_methods
 from spcoae_torch.experiments.results import load_results
 from spcoae_torch.experiments.runner import Run, run_all, run_folder, status
@@ -46,6 +46,7 @@ def plan_exp1(
     steps: int | None = None,
     device: str = "cpu",
     settings: Sequence[str] = (),
+    density: Density = PAPERS_DENSITY,
 ) -> list[Run]:
     """Every run of the experiment, home by home, method by method, trial by trial;
     ``settings`` (``PATH=VALUE``, ``--set``) change every run's configuration."""
@@ -58,7 +59,9 @@ def plan_exp1(
                 config = method.run_config(  # a method's @R= / @J= win
                     pseudo=pseudo,
                     particles=particles,
-                    env=EnvConfig(home.spec, mode),
+                    env=EnvConfig(
+                        home.spec, mode, spacing=density.spacing, clearance=density.clearance
+                    ),
                     steps=steps,
                     filter={"device": device},
                     seed=trial,
@@ -85,6 +88,7 @@ def run_exp1(
     aggregate_only: bool = False,
     pictures: bool = True,
     settings: Sequence[str] = (),
+    density: Density = PAPERS_DENSITY,
 ) -> list[dict[str, Any]]:
     """Run (or resume) Experiment I into ``out`` and write its outputs; returns the table rows.
 
@@ -107,6 +111,7 @@ def run_exp1(
         steps=steps,
         device=device,
         settings=settings,
+        density=density,
     )
     for run in runs:
         status(run)  # a folder holding other settings is refused before anything is written
@@ -120,16 +125,20 @@ def run_exp1(
         "pseudo": pseudo,
         "steps": steps,
         "settings": list(settings),
+        "spacing": density.spacing,
+        "clearance": density.clearance,
         "seeds": "trial k has seed k for every method and home",
     }
     (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
-    _check_homes(home_list, mode)
+    _check_homes(home_list, mode, density)
     if not aggregate_only:
         run_all(runs, workers=workers, threads=threads, progress=progress)
     results = load_results(runs)
     if not results:
         raise UserError(f"{out}: no finished run to aggregate")
-    return aggregate(results, method_list, home_list, out, mode=mode, pictures=pictures)
+    return aggregate(
+        results, method_list, home_list, out, mode=mode, pictures=pictures, density=density
+    )
 
 
 def as_methods(methods: str | Sequence[str] | Sequence[Method]) -> list[Method]:
@@ -141,7 +150,7 @@ def as_methods(methods: str | Sequence[str] | Sequence[Method]) -> list[Method]:
     return parse_methods([str(m) for m in methods])
 
 
-def _check_homes(homes: Sequence[Home], mode: str) -> None:
+def _check_homes(homes: Sequence[Home], mode: str, density: Density) -> None:
     """Load every home once here, so that a bad spec fails before any run starts and each
     home's warnings (candidates left out) are shown once."""
     from spcoae_torch.envs import EnvError, load_environment
@@ -150,6 +159,8 @@ def _check_homes(homes: Sequence[Home], mode: str) -> None:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("default")
-                load_environment(home.spec, mode=mode)
+                load_environment(
+                    home.spec, mode=mode, spacing=density.spacing, clearance=density.clearance
+                )
         except EnvError as error:
             raise UserError(f"home {home.name}: {error}") from None

@@ -30,6 +30,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density  # noqa: E402
 from spcoae_torch.exploration.config import configure  # noqa: E402
 from spcoae_torch.exploration.explorer import Explorer, Step  # noqa: E402
 from spcoae_torch.exploration.monitor import LearnedView, learned_view  # noqa: E402
@@ -120,6 +121,7 @@ def run_experiment2(
     progress: bool = True,
     tensorboard: bool = True,
     settings: Sequence[str] = (),
+    density: Density = PAPERS_DENSITY,
 ) -> dict[str, Any]:
     """Run Experiment II into ``out`` and write its figures; returns ``experiment2.json``.
 
@@ -158,6 +160,8 @@ def run_experiment2(
         hyper="experiment2",
         revisits=True,
         pseudo_length="observed",
+        spacing=density.spacing,
+        clearance=density.clearance,
     ).replace(settings)
     summary = explore(
         out,

@@ -16,7 +16,14 @@ import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
-from spcoae_torch.envs import Environment, EnvironmentWarning, home_folders, load_environment
+from spcoae_torch.envs import (
+    DEFAULT_CLEARANCE,
+    DEFAULT_SPACING,
+    Environment,
+    EnvironmentWarning,
+    home_folders,
+    load_environment,
+)
 from spcoae_torch.envs.sigverse import is_home_folder
 from spcoae_torch.errors import UserError
 from spcoae_torch.paths import sigverse_root
@@ -75,9 +82,30 @@ def _resolve_item(item: str) -> list[Home]:
     return [Home(safe_name(item), item)]  # another spec (flat6:2, a map YAML): load decides
 
 
-def quiet_environment(spec: str, mode: str = "grid") -> Environment:
-    """``load_environment(spec, mode=mode)`` without its warnings (candidates or places left
-    out): the experiment runners show them once, when the plan is checked."""
+@dataclass(frozen=True)
+class Density:
+    """The candidate lattice of an experiment's homes: the paper's rule is a 0.8 m lattice
+    with 0.5 m of free space around each point (``--spacing``, ``--clearance``)."""
+
+    spacing: float = DEFAULT_SPACING
+    clearance: float = DEFAULT_CLEARANCE
+
+    @property
+    def is_papers(self) -> bool:
+        return (self.spacing, self.clearance) == (DEFAULT_SPACING, DEFAULT_CLEARANCE)
+
+
+#: The paper's candidate rule.
+PAPERS_DENSITY = Density()
+
+
+def quiet_environment(
+    spec: str, mode: str = "grid", density: Density = PAPERS_DENSITY
+) -> Environment:
+    """``load_environment(spec, mode=mode)`` at ``density`` without its warnings (candidates
+    or places left out): the experiment runners show them once, when the plan is checked."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", EnvironmentWarning)
-        return load_environment(spec, mode=mode)
+        return load_environment(
+            spec, mode=mode, spacing=density.spacing, clearance=density.clearance
+        )

@@ -24,7 +24,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from spcoae_torch.experiments.homes import Home, quiet_environment
+from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density, Home, quiet_environment
 from spcoae_torch.experiments.methods import Method
 from spcoae_torch.experiments.results import RunResult, mean_std, select
 
@@ -97,12 +97,16 @@ def shared_words(env) -> np.ndarray:
 
 
 def place_pair_rows(
-    results: Sequence[RunResult], methods: Sequence[Method], homes: Sequence[Home], mode: str
+    results: Sequence[RunResult],
+    methods: Sequence[Method],
+    homes: Sequence[Home],
+    mode: str,
+    density: Density = PAPERS_DENSITY,
 ) -> list[dict]:
     """One row per home, method and pair of places ``p <= q``: mean and std over the runs."""
     rows = []
     for home in homes:
-        env = quiet_environment(home.spec, mode)
+        env = quiet_environment(home.spec, mode, density)
         shared = shared_words(env)
         for method in methods:
             runs = select(results, home=home.name, group=method.folder)

@@ -40,7 +40,13 @@ import numpy as np  # noqa: E402
 
 from spcoae_torch.errors import UserError  # noqa: E402
 from spcoae_torch.experiments.curves import band, by_step, colours, curve_columns, curve_rows  # noqa: E402
-from spcoae_torch.experiments.homes import Home, quiet_environment, safe_name  # noqa: E402
+from spcoae_torch.experiments.homes import (  # noqa: E402
+    PAPERS_DENSITY,
+    Density,
+    Home,
+    quiet_environment,
+    safe_name,
+)
 from spcoae_torch.experiments.methods import parse_method  # noqa: E402
 from spcoae_torch.experiments.pictures import comparison_figure, representative  # noqa: E402
 from spcoae_torch.experiments.results import RunResult, load_results, mean_std, select, write_csv  # noqa: E402
@@ -104,6 +110,7 @@ def plan_prelim(
     steps: int | None = None,
     device: str = "cpu",
     settings: Sequence[str] = (),
+    density: Density = PAPERS_DENSITY,
 ) -> list[Run]:
     """Every run: pattern by pattern, trial by trial (seed = trial)."""
     if trials < 1:
@@ -121,7 +128,9 @@ def plan_prelim(
         for trial in range(trials):
             config = pattern_method.run_config(
                 pseudo=J,
-                env=EnvConfig(home.spec, mode),
+                env=EnvConfig(
+                    home.spec, mode, spacing=density.spacing, clearance=density.clearance
+                ),
                 steps=steps,
                 filter={"device": device},
                 seed=trial,
@@ -213,6 +222,7 @@ def aggregate_prelim(
     out: str | Path,
     mode: str = "grid",
     pictures: bool = True,
+    density: Density = PAPERS_DENSITY,
 ) -> list[dict[str, Any]]:
     """Write the table, curves, figures and pictures; returns the table's rows."""
     out = Path(out)
@@ -235,7 +245,7 @@ def aggregate_prelim(
             fig.savefig(out / "figures" / f"{name}.png", dpi=100)
             plt.close(fig)
     if pictures and present:
-        env = quiet_environment(home.spec, mode)
+        env = quiet_environment(home.spec, mode, density)
         panels = []
         for p in present:
             run = representative(select(results, group=p))
@@ -263,6 +273,7 @@ def run_prelim(
     aggregate_only: bool = False,
     pictures: bool = True,
     settings: Sequence[str] = (),
+    density: Density = PAPERS_DENSITY,
 ) -> list[dict[str, Any]]:
     """Run (or resume) the preliminary experiment into ``out``; returns the table's rows.
 
@@ -282,6 +293,7 @@ def run_prelim(
         steps=steps,
         device=device,
         settings=settings,
+        density=density,
     )
     out = Path(out)
     for run in runs:
@@ -295,6 +307,8 @@ def run_prelim(
         "mode": mode,
         "steps": steps,
         "settings": list(settings),
+        "spacing": density.spacing,
+        "clearance": density.clearance,
         "seeds": "trial k has seed k for every pattern",
     }
     (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
@@ -303,4 +317,6 @@ def run_prelim(
     results = load_results(runs)
     if not results:
         raise UserError(f"{out}: no finished run to aggregate")
-    return aggregate_prelim(results, letters, homes[0], out, mode=mode, pictures=pictures)
+    return aggregate_prelim(
+        results, letters, homes[0], out, mode=mode, pictures=pictures, density=density
+    )

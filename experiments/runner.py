@@ -26,7 +26,7 @@ from typing import Any
 from tqdm import tqdm
 
 from spcoae_torch.errors import UserError
-from spcoae_torch.experiments.homes import Home, quiet_environment
+from spcoae_torch.experiments.homes import Density, Home, quiet_environment
 from spcoae_torch.exploration.config import RunConfig
 from spcoae_torch.exploration.run_store import CONFIG, LOG, RunFolder
 
@@ -98,8 +98,8 @@ def execute(folder: str, config: RunConfig, state: str) -> dict[str, Any]:
 
     This is what a worker process runs; per-step progress goes to the worker's queue.
     """
-    from spcoae_torch.envs import EnvironmentWarning, load_environment
-    from spcoae_torch.exploration.session import explore
+    from spcoae_torch.envs import EnvironmentWarning
+    from spcoae_torch.exploration.session import explore, load_run_environment
 
     def on_step(*_: Any) -> None:
         if _TICK is not None:
@@ -110,7 +110,7 @@ def execute(folder: str, config: RunConfig, state: str) -> dict[str, Any]:
         if state == "partial":
             steps = config.steps
             if steps is None:  # every candidate: explore's resume needs the number
-                steps = load_environment(config.env.name, mode=config.env.mode).n_candidates
+                steps = load_run_environment(config).n_candidates
             summary = explore(
                 folder,
                 resume=True,
@@ -153,12 +153,15 @@ def set_threads(threads: int) -> None:
 
 def expected_steps(runs: Sequence[Run]) -> int:
     """The steps of all ``runs`` (each candidate once, or the ``steps`` cap)."""
-    sizes: dict[tuple[str, str], int] = {}
+    sizes: dict[tuple[str, str, float, float], int] = {}
     total = 0
     for run in runs:
-        key = (run.home.spec, run.config.env.mode)
+        env = run.config.env
+        key = (run.home.spec, env.mode, env.spacing, env.clearance)
         if key not in sizes:
-            sizes[key] = quiet_environment(key[0], key[1]).n_candidates
+            sizes[key] = quiet_environment(
+                key[0], key[1], Density(env.spacing, env.clearance)
+            ).n_candidates
         cap = run.config.steps
         total += sizes[key] if cap is None else min(cap, sizes[key])
     return total

@@ -198,3 +198,30 @@ def test_experiment_settings_reach_every_run(tmp_path):
     assert [r.config.planner.name for r in runs] == ["ig", "ig", "random", "random"]
     assert runs[0].config.planner.options.num_pseudo == 3  # the experiment's J
     assert [r.config.seed for r in runs] == [0, 1, 0, 1]
+
+
+def test_candidate_density_is_an_option_of_runs_and_experiments(tmp_path):
+    from spcoae_torch.envs import lattice_candidates, load_environment
+    from spcoae_torch.experiments.exp1 import plan_exp1
+    from spcoae_torch.experiments.homes import Density, resolve_homes
+    from spcoae_torch.experiments.methods import parse_methods
+    from spcoae_torch.experiments.runner import expected_steps
+
+    dense = parse("--env", "default:11", "--spacing", "0.4", "--clearance", "0.4")
+    assert (dense.env.spacing, dense.env.clearance) == (0.4, 0.4)
+    env = load_environment("default:11", spacing=0.4, clearance=0.4)
+    paper = load_environment("default:11")
+    # The lattice rule itself, recomputed: the denser lattice has more points.
+    assert env.n_candidates == len(lattice_candidates(env.map, spacing=0.4, clearance=0.4))
+    assert env.n_candidates > 3 * paper.n_candidates
+    runs = plan_exp1(
+        tmp_path,
+        resolve_homes("home=default:11"),
+        parse_methods("random"),
+        trials=1,
+        density=Density(0.4, 0.4),
+    )
+    assert (runs[0].config.env.spacing, runs[0].config.env.clearance) == (0.4, 0.4)
+    assert expected_steps(runs) == env.n_candidates
+    with pytest.raises(UserError, match="env.spacing"):
+        configure(spacing=0.0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spcoae_torch.cli.options import add_run_settings, apply_data_root
+from spcoae_torch.cli.options import add_run_settings, apply_data_root, density_of
 from spcoae_torch.envs import MODES
 from spcoae_torch.errors import UserError
 
@@ -87,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
         aggregate_only=args.aggregate_only,
         pictures=args.pictures,
         settings=args.settings,
+        density=density_of(args),
     )
     print((args.out / "table.md").read_text(encoding="utf-8"), end="")
     print(f"{args.out}: {sum(r['runs'] for r in rows)} runs aggregated")

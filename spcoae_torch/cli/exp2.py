@@ -10,6 +10,7 @@ from spcoae_torch.cli.options import (
     add_threads,
     apply_data_root,
     apply_threads,
+    density_of,
 )
 from spcoae_torch.envs import MODES
 from spcoae_torch.planners.information_gain import FORMS
@@ -82,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         overwrite=args.overwrite,
         progress=not args.quiet,
         settings=args.settings,
+        density=density_of(args),
     )
     print(
         f"{args.out}: steps={result['steps']}, ari_C_padded={result['ari_C_padded']:.3f}, "

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 from spcoae_torch.errors import UserError
 
@@ -29,7 +30,22 @@ def apply_threads(args: argparse.Namespace) -> None:
 
 
 def add_run_settings(parser: argparse.ArgumentParser) -> None:
-    """``--set PATH=VALUE`` (any field of every run's configuration) and ``--data-root``."""
+    """``--spacing``/``--clearance`` (the candidate lattice), ``--set PATH=VALUE`` (any field
+    of every run's configuration) and ``--data-root``."""
+    parser.add_argument(
+        "--spacing",
+        type=float,
+        default=None,
+        metavar="M",
+        help="candidate lattice step in metres (default: the paper's 0.8)",
+    )
+    parser.add_argument(
+        "--clearance",
+        type=float,
+        default=None,
+        metavar="M",
+        help="free space needed around a candidate in metres (default: the paper's 0.5)",
+    )
     parser.add_argument(
         "--set",
         dest="settings",
@@ -47,6 +63,20 @@ def add_run_settings(parser: argparse.ArgumentParser) -> None:
         help="the shared data root (datasets/sigverse_3ldk, datasets/room_sentences); default "
         "$SPCOAE_DATA, or ../shared in a source checkout",
     )
+
+
+def density_of(args: argparse.Namespace) -> Any:
+    """The :class:`~spcoae_torch.experiments.homes.Density` of ``--spacing``/``--clearance``."""
+    from spcoae_torch.experiments.homes import Density
+
+    default = Density()
+    density = Density(
+        args.spacing if args.spacing is not None else default.spacing,
+        args.clearance if args.clearance is not None else default.clearance,
+    )
+    if density.spacing <= 0 or density.clearance <= 0:
+        raise UserError(f"--spacing and --clearance must be > 0, got {density}")
+    return density
 
 
 def apply_data_root(args: argparse.Namespace) -> None:

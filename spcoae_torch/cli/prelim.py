@@ -6,7 +6,7 @@ import argparse
 from pathlib import Path
 
 from spcoae_torch.cli.exp1 import check_counts
-from spcoae_torch.cli.options import add_run_settings, apply_data_root
+from spcoae_torch.cli.options import add_run_settings, apply_data_root, density_of
 from spcoae_torch.envs import MODES
 
 
@@ -62,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
         progress=not args.quiet,
         aggregate_only=args.aggregate_only,
         settings=args.settings,
+        density=density_of(args),
         pictures=args.pictures,
     )
     print((args.out / "table.md").read_text(encoding="utf-8"), end="")

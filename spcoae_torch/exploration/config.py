@@ -33,7 +33,7 @@ from typing import Any
 import yaml
 
 from spcoae_torch.engine import RESAMPLERS, Hyperparameters
-from spcoae_torch.envs import MODES
+from spcoae_torch.envs import DEFAULT_CLEARANCE, DEFAULT_SPACING, MODES
 from spcoae_torch.errors import UserError
 from spcoae_torch.exploration.modalities import check_modalities
 from spcoae_torch.planners import planner_spec, planners
@@ -73,6 +73,14 @@ class EnvConfig:
         flag="env",
     )
     mode: str = option("grid", "SIGVerse mode", flag="mode", choices=MODES)
+    spacing: float = option(
+        DEFAULT_SPACING, "candidate lattice step in metres (the paper's rule)", flag="spacing"
+    )
+    clearance: float = option(
+        DEFAULT_CLEARANCE,
+        "a candidate needs this many metres of free space around it (the paper's rule)",
+        flag="clearance",
+    )
     data_root: str | None = option(
         None,
         "the shared data root (datasets/sigverse_3ldk, datasets/room_sentences); default "
@@ -84,6 +92,10 @@ class EnvConfig:
         if not isinstance(self.name, str) or not self.name.strip():
             raise ValueError(f"env.name must be a non-empty string, got {self.name!r}")
         check_choices(self)
+        for name in ("spacing", "clearance"):
+            _number(getattr(self, name), f"env.{name} (--{name})")
+            if getattr(self, name) <= 0:
+                raise ValueError(f"env.{name} (--{name}) must be > 0, got {getattr(self, name)}")
         # A path is stored resolved, so that a run resumes from any working directory.
         path = Path(self.name)
         if path.suffix.lower() in (".yaml", ".yml") or path.is_dir():

@@ -45,7 +45,12 @@ def load_run_environment(config: RunConfig) -> Environment:
     """The environment of ``config`` (with its data root, if it names one)."""
     if config.env.data_root is not None:
         set_data_root(config.env.data_root)
-    return load_environment(config.env.name, mode=config.env.mode)
+    return load_environment(
+        config.env.name,
+        mode=config.env.mode,
+        spacing=config.env.spacing,
+        clearance=config.env.clearance,
+    )
 
 
 def build_explorer(config: RunConfig, env: Environment | None = None) -> Explorer:
