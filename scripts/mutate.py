@@ -68,6 +68,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "bag_of_words": (
         "spcoae_torch/models/bag_of_words.py",
         [
+            "tests/models/test_bag_of_words_edges.py",
             "tests/models/test_sampling_distribution.py",
             "tests/test_posterior_values.py",
             "tests/test_closed_forms.py",
