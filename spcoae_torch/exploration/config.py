@@ -440,29 +440,27 @@ def coerce(value: Any, hint: Any, name: str) -> Any:
         if not isinstance(value, bool):
             raise ValueError(f"{name} must be true or false, got {value!r}")
         return value
-    if hint is int:
-        if isinstance(value, str):
-            try:
-                value = int(value)
-            except ValueError:
-                raise ValueError(f"{name} must be an integer, got {value!r}") from None
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ValueError(f"{name} must be an integer, got {value!r}")
-        return value
-    if hint is float:
-        if isinstance(value, str):
-            try:
-                value = float(value)
-            except ValueError:
-                raise ValueError(f"{name} must be a number, got {value!r}") from None
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ValueError(f"{name} must be a number, got {value!r}")
-        return float(value)
+    if hint in (int, float):
+        return _numeric(value, hint, name)
     if hint is str:
         if not isinstance(value, str):
             raise ValueError(f"{name} must be a string, got {value!r}")
         return value
     return value
+
+
+def _numeric(value: Any, kind: type, name: str) -> int | float:
+    """``value`` as an ``int`` or a ``float`` (an int is a float too; text is parsed)."""
+    what = "an integer" if kind is int else "a number"
+    if isinstance(value, str):
+        try:
+            value = kind(value)
+        except ValueError:
+            raise ValueError(f"{name} must be {what}, got {value!r}") from None
+    accepted = int if kind is int else int | float
+    if isinstance(value, bool) or not isinstance(value, accepted):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    return kind(value)
 
 
 def parse_setting(text: str) -> tuple[list[str], Any]:
