@@ -81,6 +81,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     "gaussian_position": (
         "spcoae_torch/models/gaussian_position.py",
         [
+            "tests/models/test_gaussian_position_edges.py",
             "tests/models/test_sampling_distribution.py",
             "tests/test_posterior_values.py",
             "tests/test_closed_forms.py",
