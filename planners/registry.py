@@ -25,6 +25,7 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import pkgutil
+import sys
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, TypeVar
@@ -142,17 +143,36 @@ def register_planner(
     return decorate
 
 
-def planners() -> dict[str, PlannerSpec]:
-    """Every registered planner by name, in listing order (imports the package's modules
-    the first time, so that a module saved here registers itself)."""
-    global _discovered
-    if not _discovered:
-        import spcoae_torch.planners as package
+def planners(*, refresh: bool = False) -> dict[str, PlannerSpec]:
+    """Every registered planner by name, in listing order.
 
-        for module in pkgutil.iter_modules(package.__path__):
-            importlib.import_module(f"{package.__name__}.{module.name}")
+    The first call imports every module of the package, so that a module saved there
+    registers itself. ``refresh=True`` looks at the package folder again: a module saved since
+    is imported, and the planners of a module removed since are forgotten.
+    """
+    global _discovered
+    if refresh or not _discovered:
+        _discover(forget_removed=refresh)
         _discovered = True
     return dict(sorted(_REGISTRY.items(), key=lambda item: (item[1].order, item[0])))
+
+
+def _discover(*, forget_removed: bool) -> None:
+    import spcoae_torch.planners as package
+
+    importlib.invalidate_caches()  # a module saved since the last look
+    present = {f"{package.__name__}.{m.name}" for m in pkgutil.iter_modules(package.__path__)}
+    for module in sorted(present):
+        importlib.import_module(module)
+    if not forget_removed:
+        return
+    for name, spec in list(_REGISTRY.items()):
+        module = getattr(spec.build, "__module__", "")
+        if module.startswith(package.__name__ + ".") and module not in present:
+            del _REGISTRY[name]
+            gone, short = sys.modules.pop(module, None), module.rpartition(".")[2]
+            if gone is not None and getattr(package, short, None) is gone:
+                delattr(package, short)  # the package's attribute for the old submodule
 
 
 def planner_names() -> list[str]:
