@@ -197,6 +197,8 @@ class BagOfWords(Component):
         lengths = self._lengths(alpha.shape[0], generator).unsqueeze(-1)  # [N, 1]
         longest = int(lengths.max()) if lengths.numel() else 0
         counts = torch.zeros_like(alpha)
+        if longest == 0:  # no draw asked, or only empty utterances heard: every bag is empty
+            return counts.reshape(*batch, R, G)
         if self.predictive == "paper":  # words i.i.d. from the posterior mean
             words = torch.multinomial(alpha, longest, replacement=True, generator=generator)
             spoken = torch.arange(longest, device=a.device) < lengths

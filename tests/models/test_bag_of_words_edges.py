@@ -37,7 +37,11 @@ def test_bad_settings_are_refused_by_name(kw, message):
 @pytest.mark.parametrize(
     ("value", "message"),
     [
-        ("kitchen", "expected a list of words, got the string 'kitchen'"),
+        (
+            "kitchen",
+            r"expected a list of words, got the string 'kitchen' \(pass \[word\] or a "
+            "sentence through a preprocessing pipeline\\)",
+        ),
         (42, "expected a list of words, got 42"),
         ({"kitchen": -1}, "the count of 'kitchen' must be an int >= 0"),
         ({"kitchen": True}, "the count of 'kitchen' must be an int >= 0"),
@@ -130,3 +134,30 @@ def test_log_predictive_of_one_bag_per_particle(predictive):
     for r in range(2):
         one = c.log_predictive({k: v[r : r + 1] for k, v in stats.items()}, x[r : r + 1])
         torch.testing.assert_close(both[r], one[0], rtol=1e-12, atol=0)
+
+
+def test_observed_lengths_before_any_utterance_are_one_word():
+    c = BagOfWords(vocabulary=["a", "b"], pseudo_length="observed")
+    stats = c.init_stats(1, 1, device=CPU, dtype=F64)
+    draws = c.sample(stats, torch.zeros(100, 1, dtype=torch.long), torch.Generator())
+    assert (draws.sum(-1) == 1).all()
+
+
+@pytest.mark.parametrize("predictive", ["paper", "polya"])
+def test_an_empty_batch_of_pseudo_utterances(predictive):
+    c = BagOfWords(vocabulary=["a", "b"], predictive=predictive, pseudo_length=2)
+    stats = c.init_stats(3, 2, device=CPU, dtype=F64)
+    draws = c.sample(stats, torch.zeros(0, 3, dtype=torch.long), torch.Generator())
+    assert draws.shape == (0, 3, 2)
+
+
+@pytest.mark.parametrize("predictive", ["paper", "polya"])
+def test_only_empty_utterances_heard_give_empty_pseudo_utterances(predictive):
+    """With ``pseudo_length="observed"`` and only empty bags heard (an empty first answer is
+    valid), every pseudo-utterance is the empty bag (it was a RuntimeError of
+    ``torch.multinomial`` for ``"paper"``: a bug found by a surviving mutant)."""
+    c = BagOfWords(vocabulary=["a", "b"], predictive=predictive, pseudo_length="observed")
+    c.observed(c.encode([], device=CPU, dtype=F64))
+    stats = c.init_stats(2, 3, device=CPU, dtype=F64)
+    draws = c.sample(stats, torch.zeros(5, 2, dtype=torch.long), torch.Generator())
+    assert draws.shape == (5, 2, 2) and (draws == 0).all()
