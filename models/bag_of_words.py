@@ -172,6 +172,20 @@ class BagOfWords(Component):
         onehot = one_hot_slots(slot, counts.shape[-2], counts.dtype)  # [*B, R, L]
         return {"counts": counts + onehot.unsqueeze(-1) * x.unsqueeze(-2)}
 
+    def remove(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
+        """The downdate of :meth:`update`: ``t_lg -= S_g`` in slot ``slot [*B, R]``. Both the
+        bag and the counts are first padded to the current vocabulary, so a bag encoded before
+        the vocabulary grew is removed from counts that grew since (and the other way round).
+        Counts are integers, so the downdate is exact."""
+        counts, x = self._pad(stats["counts"]), self._pad(x)
+        onehot = one_hot_slots(slot, counts.shape[-2], counts.dtype)  # [*B, R, L]
+        return {"counts": counts - onehot.unsqueeze(-1) * x.unsqueeze(-2)}
+
+    def exchangeable(self, x: Tensor) -> bool:
+        """The Pólya predictive always is; the paper's plug-in product only when no bag of
+        ``x [N, G]`` has more than one word (it then equals the Pólya predictive)."""
+        return self.predictive == "polya" or bool((x.sum(-1) <= 1).all())
+
     def posterior_mean(self, stats: Stats) -> dict[str, Tensor]:
         """``W [.., L, G]``: (t_lg + β) / (t_l + G β) (Appendix A.4)."""
         a = self._pad(stats["counts"]) + self.beta

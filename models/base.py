@@ -14,6 +14,10 @@ Shape conventions (``*B`` is any batch shape, ``R|1`` is ``R`` or a broadcast ``
 - ``log_predictive(stats, x)``: ``x [*B, R|1, *event]`` -> ``[*B, R, S]``;
 - ``update(stats, x, slot)``: ``x [*B, R|1, *event]``, ``slot [*B, R]``
   -> stats ``[*B, R, S, ...]``;
+- ``remove(stats, x, slot)``: the same shapes; the downdate, ``remove(update(s, x, k), x, k)``
+  is ``s`` (to rounding), so that a sampler can take an observation out of its slot, draw
+  its slot again and put it back (the batch posterior, :mod:`spcoae_torch.engine.gibbs`, and
+  the filter's rejuvenation, :mod:`spcoae_torch.engine.rejuvenation`);
 - ``sample(stats, slot, generator)``: ``slot [*B, R]`` -> ``x [*B, R, *event]``;
 - ``entropy(stats)``: ``[..., R, S]``.
 """
@@ -76,6 +80,28 @@ class Component(ABC):
     @abstractmethod
     def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         """Add ``x [*B, R|1, *event]`` to slot ``slot [*B, R]`` of each particle."""
+
+    def remove(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
+        """Take ``x [*B, R|1, *event]`` out of slot ``slot [*B, R]`` of each particle: the
+        exact inverse of :meth:`update` for the same value and slot (the downdate of the
+        sufficient statistics), so that the predictive afterwards is the one before the
+        update. Only the samplers that move past assignments need it (the batch posterior and
+        the filter's rejuvenation); the paper's filter never calls it.
+
+        Raises:
+            NotImplementedError: the component has no downdate (the default).
+        """
+        raise NotImplementedError(
+            f"component {self.name!r} ({type(self).__name__}) has no remove(): the batch "
+            "posterior and the filter's rejuvenation need the downdate of its statistics"
+        )
+
+    def exchangeable(self, x: Tensor) -> bool:
+        """Whether the product of the sequential predictives of the encoded values
+        ``x [N, *event]`` is the same in every order, i.e. a joint marginal likelihood (true of
+        every conjugate predictive, the default). The batch posterior's log joint and the
+        invariance of its moves rely on it."""
+        return True
 
     @abstractmethod
     def posterior_mean(self, stats: Stats) -> dict[str, Tensor]:

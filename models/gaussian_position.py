@@ -135,6 +135,24 @@ class GaussianPosition(Component):
             + onehot[..., None, None] * (xk.unsqueeze(-1) * xk.unsqueeze(-2)),
         }
 
+    def remove(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
+        """The downdate of :meth:`update`: ``n -= 1``, ``Σx -= x``, ``Σxxᵀ -= x xᵀ`` in slot
+        ``slot [*B, R]`` (``x [*B, R|1, D]``), so the NIW posterior (m_k, κ_k, V_k, ν_k) and the
+        Student-t predictive are those without ``x``. A slot left with no point gets exactly
+        the prior statistics (zeros), not the rounding residue of ``(s + x) − x``, so that empty
+        slots stay identical across particles (:meth:`unique_slots` merges them)."""
+        onehot = one_hot_slots(slot, stats["n"].shape[-1], stats["n"].dtype)  # [*B, R, K]
+        xk = x.unsqueeze(-2)  # [*B, R|1, 1, D]
+        n = stats["n"] - onehot
+        sum_x = stats["sum_x"] - onehot.unsqueeze(-1) * xk
+        sum_xx = stats["sum_xx"] - onehot[..., None, None] * (xk.unsqueeze(-1) * xk.unsqueeze(-2))
+        empty = n == 0
+        return {
+            "n": n,
+            "sum_x": torch.where(empty.unsqueeze(-1), torch.zeros_like(sum_x), sum_x),
+            "sum_xx": torch.where(empty[..., None, None], torch.zeros_like(sum_xx), sum_xx),
+        }
+
     def posterior_mean(self, stats: Stats) -> dict[str, Tensor]:
         """``mu [.., K, D]`` = m_k and ``Sigma [.., K, D, D]`` = V_k / (ν_k − D − 1).
 

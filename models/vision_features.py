@@ -205,6 +205,14 @@ class VisionFeatures(Component):
         onehot = one_hot_slots(slot, counts.shape[-2], counts.dtype)  # [*B, R, S]
         return {"counts": counts + onehot.unsqueeze(-1) * x.unsqueeze(-2)}
 
+    def remove(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
+        """The downdate of :meth:`update`: ``t_l -= f`` for the slot of each particle
+        (``x [*B, R|1, E]``, ``slot [*B, R]``); exact for integer features, to rounding for
+        rescaled ones."""
+        counts = stats["counts"]
+        onehot = one_hot_slots(slot, counts.shape[-2], counts.dtype)  # [*B, R, S]
+        return {"counts": counts - onehot.unsqueeze(-1) * x.unsqueeze(-2)}
+
     def posterior_mean(self, stats: Stats) -> dict[str, Tensor]:
         """``theta [.., S, E]``: (t_le + α_e) / Σ_e' (t_le' + α_e')."""
         alpha, _ = self._prior(stats["counts"])

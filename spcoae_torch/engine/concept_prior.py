@@ -5,11 +5,14 @@ With ``t_lk`` the number of observations assigned to concept ``l`` and position 
 
     p(C_n = l, i_n = k | C_1:n-1, i_1:n-1) = (t_lk + γ/K) / (t_l + γ) · (t_l + α/L) / (t + α).
 
-The posterior of π and φ_l (Eq. param) is Dir(t_l + α/L) and Dir(t_lk + γ/K).
+The posterior of π and φ_l (Eq. param) is Dir(t_l + α/L) and Dir(t_lk + γ/K). The product
+of these terms over a sequence (in any order: the Dirichlet-multinomial is exchangeable) is the
+collapsed prior of a whole assignment, :meth:`ConceptPrior.log_marginal`.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
@@ -40,6 +43,36 @@ class ConceptPrior:
         )
         log_c = torch.log(t_l + self.alpha / self.L) - torch.log(t + self.alpha)[..., None]
         return log_i_given_c + log_c.unsqueeze(-1)
+
+    def log_marginal(self, n_ci: Tensor) -> Tensor:
+        """``log p(C_1:N, i_1:N)`` from the counts alone: ``n_ci [.., L, K]`` -> ``[..]``.
+
+        The product over n of :meth:`log_prob` (the terms of Eq. (qn)), in any order, is the
+        Dirichlet-multinomial sequence probability of C times one of i per concept:
+
+            log Γ(α) − log Γ(t + α) + Σ_l [log Γ(t_l + α/L) − log Γ(α/L)]
+            + Σ_l [log Γ(γ) − log Γ(t_l + γ) + Σ_k (log Γ(t_lk + γ/K) − log Γ(γ/K))].
+        """
+        a, g = self.alpha / self.L, self.gamma / self.K
+        t_l = n_ci.sum(-1)
+        t = t_l.sum(-1)
+        log_c = (
+            math.lgamma(self.alpha)
+            - torch.lgamma(t + self.alpha)
+            + (torch.lgamma(t_l + a) - math.lgamma(a)).sum(-1)
+        )
+        log_i = (
+            math.lgamma(self.gamma)
+            - torch.lgamma(t_l + self.gamma)
+            + (torch.lgamma(n_ci + g) - math.lgamma(g)).sum(-1)
+        ).sum(-1)
+        return log_c + log_i
+
+    def cells(self, concept: Tensor, position: Tensor, dtype: torch.dtype) -> Tensor:
+        """One-hot ``[.., L, K]`` of the cells ``(concept, position)`` (both ``[..]`` long):
+        what an observation adds to ``n_ci`` (and what its removal takes away)."""
+        flat = torch.nn.functional.one_hot(concept * self.K + position, self.L * self.K)
+        return flat.to(dtype).unflatten(-1, (self.L, self.K))
 
     def posterior_mean(self, n_ci: Tensor) -> dict[str, Tensor]:
         """``pi [.., L]`` and ``phi [.., L, K]``, the means of their Dirichlet posteriors."""

@@ -125,6 +125,26 @@ class SpatialConceptModel:
                 new_stats[c.name] = c.update(stats[c.name], encoded[c.name], slot)
         return n_ci, new_stats
 
+    def remove(
+        self,
+        n_ci: Tensor,
+        stats: Mapping[str, Stats],
+        encoded: Encoded,
+        concept: Tensor,
+        position: Tensor,
+    ) -> tuple[Tensor, dict[str, Stats]]:
+        """The downdate of :meth:`assign`: take an observation out of concept ``concept [*B,
+        R]`` and position ``position [*B, R]`` (``t_lk -= 1`` and every observed component's
+        :meth:`~spcoae_torch.models.base.Component.remove`). Afterwards :meth:`log_joint` of
+        that observation is the filter's q̃ of Eq. (qn) with the observation left out."""
+        n_ci = n_ci - self.prior.cells(concept, position, n_ci.dtype)
+        new_stats = dict(stats)
+        for c in self.components:
+            if c.name in encoded:
+                slot = concept if c.attach == "C" else position
+                new_stats[c.name] = c.remove(stats[c.name], encoded[c.name], slot)
+        return n_ci, new_stats
+
     # -- parameters ----------------------------------------------------------------------------
     def posterior_means(self, state: ParticleState) -> dict[str, Tensor]:
         """Θ per particle (Appendix A.4): π, φ and every component's parameter means."""
