@@ -146,8 +146,9 @@ def read_log(path: Path) -> LogContents:
 
     Record ``n`` (line ``n``, from 1) must be an object with ``step`` = ``n``, an int
     ``candidate`` >= 0 and an ``observation`` object (and, optionally, a string
-    ``sentence``). A last line that is not JSON is a write cut short: it is left out and
-    reported with a :class:`TornLogWarning` naming the file and the line.
+    ``sentence`` or ``answer``: the sentence a teacher said, the text a person typed). A
+    last line that is not JSON is a write cut short: it is left out and reported with a
+    :class:`TornLogWarning` naming the file and the line.
 
     Raises:
         LogError: a line before the last that is not JSON, or a record with a wrong field;
@@ -203,8 +204,9 @@ def check_record(record: Any, path: Path, number: int) -> None:
             f"{where}: 'observation' must be an object of modality values, got "
             f"{_short(observation)}"
         )
-    if "sentence" in record and not isinstance(record["sentence"], str | type(None)):
-        raise LogError(f"{where}: 'sentence' must be a string, got {_short(record['sentence'])}")
+    for text in ("sentence", "answer"):  # what was said, beside its bag of words
+        if text in record and not isinstance(record[text], str | type(None)):
+            raise LogError(f"{where}: '{text}' must be a string, got {_short(record[text])}")
 
 
 def rewrite_log(path: Path, lines: list[bytes]) -> None:
