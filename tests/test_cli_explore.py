@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 
@@ -96,3 +97,47 @@ def test_interactive_without_answers_stops_cleanly(tmp_path):
     assert result.returncode == 2 and "--resume" in result.stderr
     assert "Traceback" not in result.stderr
     assert len(open(tmp_path / "r" / "observations.jsonl").readlines()) == 1
+
+
+@pytest.fixture(scope="module")
+def three_steps(tmp_path_factory):
+    """A finished 3-step run without its checkpoint: a resume replays its whole log."""
+    from spcoae_torch.exploration.session import explore
+
+    out = tmp_path_factory.mktemp("logged") / "r"
+    config = dict(env="default:11", particles=20, pseudo=2, steps=3)
+    explore(out, config, progress=False, tensorboard=False)
+    (out / "checkpoint.pt").unlink()
+    return out
+
+
+@pytest.mark.parametrize(
+    ("observation", "message"),
+    [
+        ('{"position": [NaN, 1.0], "words": ["hall"]}', "position"),
+        ('{"position": [null, 1.0], "words": ["hall"]}', "position"),
+        ('{"position": [1.0, 2.0, 3.0], "words": ["hall"]}', "position"),
+        ('{"position": [1.0, 2.0], "words": "hall"}', "words"),
+        ('{"position": [1.0, 2.0], "words": [""]}', "words"),
+        ('{"position": [1.0, 2.0], "smell": 3}', "smell"),
+    ],
+)
+def test_a_logged_observation_the_model_refuses_is_a_clear_error_on_resume(
+    tmp_path, capsys, three_steps, observation, message
+):
+    from spcoae_torch.cli import main
+
+    out = tmp_path / "r"
+    shutil.copytree(three_steps, out)
+    log = out / "observations.jsonl"
+    lines = log.read_text().splitlines()
+    record = json.loads(lines[1])
+    lines[1] = f'{{"step": 2, "candidate": {record["candidate"]}, "observation": {observation}}}'
+    log.write_text("\n".join(lines) + "\n")
+    assert main(["explore", "--resume", str(out), "--quiet", "--no-tensorboard"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("error:") == 1
+    assert f"{log}, line 2 (step 2): the logged observation is refused" in err
+    assert message in err.split("refused by the model: ")[1]
+    assert log.read_text().splitlines() == lines  # the log is kept as it is
+    assert not (out / "lock").exists() and not (out / "checkpoint.pt").exists()

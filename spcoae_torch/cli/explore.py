@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
+import shlex
+import signal
+import sys
+from collections.abc import Iterator
 from pathlib import Path
 
 from spcoae_torch.cli.options import add_threads, apply_threads
@@ -33,8 +38,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--interactive",
         action="store_true",
-        help="ask a person at the terminal at each destination (the same as --teacher prompt); "
-        "with --resume, switch a simulated run to a person",
+        help="ask a person at the terminal at each destination (the same as --teacher prompt; "
+        "at the prompt: skip, quit, help); with --resume, switch a simulated run to a person",
     )
     p.add_argument("--no-tensorboard", dest="tensorboard", action="store_false")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -48,7 +53,36 @@ def _default_out(env: str, planner: str, seed: int) -> Path:
     return Path("runs") / f"{name}-{planner}-seed{seed}"
 
 
+class Terminated(Exception):
+    """SIGTERM (a supervisor stopping the robot's software): the run stops as at Ctrl-C,
+    releasing its folder's lock on the way out."""
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """While the run lasts, SIGTERM raises :class:`Terminated` (in the main thread only)."""
+
+    def stop(signum, frame):
+        raise Terminated()
+
+    try:
+        previous = signal.signal(signal.SIGTERM, stop)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def resume_command(out: Path) -> str:
+    """The command that continues the run stored in ``out``."""
+    return f"spcoae explore --resume {shlex.quote(str(out))}"
+
+
 def run(args: argparse.Namespace) -> int:
+    from spcoae_torch.exploration.interactive import QuitRequested
     from spcoae_torch.exploration.session import explore
 
     apply_threads(args)
@@ -71,19 +105,29 @@ def run(args: argparse.Namespace) -> int:
         out = args.out or _default_out(config.env.name, config.planner.name, config.seed)
         resume = False
     try:
-        summary = explore(
-            out,
-            config,
-            resume=resume,
-            overwrite=args.overwrite,
-            progress=not args.quiet,
-            tensorboard=args.tensorboard,
-            steps=steps if resume else None,
-            switch_teacher=teacher if resume else None,
+        with _sigterm_raises():
+            summary = explore(
+                out,
+                config,
+                resume=resume,
+                overwrite=args.overwrite,
+                progress=not args.quiet,
+                tensorboard=args.tensorboard,
+                steps=steps if resume else None,
+                switch_teacher=teacher if resume else None,
+            )
+    except QuitRequested as stop:
+        print(
+            f"stopped after step {stop.steps} of {stop.total}; everything is saved in {out}. "
+            f"Continue with: {resume_command(out)}"
         )
+        return 0
     except KeyboardInterrupt:
-        print(f"\ninterrupted: continue with spcoae explore --resume {out}")
+        print(f"\ninterrupted: continue with {resume_command(out)}")
         return 130
+    except Terminated:
+        print(f"terminated: continue with {resume_command(out)}", file=sys.stderr)
+        return 143
     keys = (
         "steps",
         "ari_C_padded",

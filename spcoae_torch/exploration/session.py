@@ -7,6 +7,7 @@ the run's folder (:class:`~spcoae_torch.exploration.run_store.RunFolder`) up to 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -23,8 +24,11 @@ from spcoae_torch.errors import UserError
 from spcoae_torch.exploration.collectors import columns_of, default_collectors, measure
 from spcoae_torch.exploration.config import RunConfig, configure
 from spcoae_torch.exploration.explorer import Explorer, Step
+from spcoae_torch.exploration.interactive import PromptTeacher, QuitRequested
+from spcoae_torch.exploration.learned import write_run_concepts
 from spcoae_torch.exploration.modalities import extra_components, teacher_sources
 from spcoae_torch.exploration.monitor import TensorBoardMonitor, learned_figure
+from spcoae_torch.exploration.run_files import LogError
 from spcoae_torch.exploration.run_store import RunFolder
 from spcoae_torch.observation import Observation
 from spcoae_torch.paths import set_data_root
@@ -189,53 +193,129 @@ def explore(
     (replayed ones too) with its row of metrics.
 
     Every input is checked before anything is written: a run that cannot start leaves no
-    folder behind. Every observation is logged before it is learned and a checkpoint is
-    written every ``checkpoint_every`` steps. On resume, the checkpoint is loaded and the
-    logged observations after it are replayed (the decisions are recomputed and checked
-    against the log, so the teacher is never asked twice), which gives exactly the
-    uninterrupted run.
+    folder behind. One process at a time writes to a folder: it holds the folder's lock
+    (:meth:`RunFolder.lock`) from before its first read of the run until it returns or
+    raises; a second process is refused (``RunLocked``, naming the holder's pid). Every
+    observation is logged before it is learned and a checkpoint is written every
+    ``checkpoint_every`` steps. On resume, the checkpoint is loaded and the logged
+    observations after it are replayed (validated as fresh ones; the decisions are
+    recomputed and checked against the log, so the teacher is never asked twice), which
+    gives exactly the uninterrupted run.
+
+    Raises:
+        QuitRequested: the teacher (a person typing ``quit``) stopped the run; it has been
+            checkpointed where it stopped (the exception says where) and resumes exactly.
     """
     folder = RunFolder(out)
-    if resume:
-        if config is not None:
-            other = sorted(set(config) - {"steps"}) if isinstance(config, Mapping) else [config]
-            if other:
-                raise UserError(
-                    f"a resumed run keeps its stored settings; only steps may change, not {other}"
-                )
-            steps = config.get("steps") if steps is None else steps
-        config = RunConfig.from_dict(folder.config())
-        changes: dict[str, Any] = {}
-        if steps is not None:
-            changes["steps"] = steps
-        if switch_teacher is not None:
-            changes["teacher"] = switch_teacher
-        if changes:
-            try:
-                config = dataclasses.replace(config, **changes)
-            except ValueError as error:
-                raise UserError(str(error)) from None
-    else:
-        config = as_config(config)
-        if steps is not None:
-            config = dataclasses.replace(config, steps=steps)
-    explorer = build_explorer(config, env)
-    if teacher is not None:
-        teacher = teacher(explorer.env)
-    elif config.teacher == "prompt":
-        from spcoae_torch.exploration.interactive import PromptTeacher
+    lock = None
+    try:
+        if resume:
+            stored = folder.config()  # no folder, no run: nothing to lock
+            lock = folder.lock()
+            config, changes = _resumed_config(stored, config, steps, switch_teacher)
+        else:
+            config = as_config(config)
+            if steps is not None:
+                config = dataclasses.replace(config, steps=steps)
+        explorer = build_explorer(config, env)
+        teacher = _make_teacher(config, explorer, teacher)
+        if resume:
+            if changes:
+                folder.write_json("config.json", config.to_dict())
+        else:
+            lock = _create(folder, config, overwrite)
+        return _run(folder, config, explorer, teacher, resume, progress, tensorboard, on_step)
+    finally:
+        if lock is not None:
+            lock.release()
 
-        teacher = PromptTeacher(explorer.env)
-    else:
+
+def _resumed_config(
+    stored: Mapping[str, Any],
+    config: RunConfig | Mapping[str, Any] | None,
+    steps: int | None,
+    switch_teacher: str | None,
+) -> tuple[RunConfig, dict[str, Any]]:
+    """The stored configuration with the changes a resume may make (and those changes)."""
+    if config is not None:
+        other = sorted(set(config) - {"steps"}) if isinstance(config, Mapping) else [config]
+        if other:
+            raise UserError(
+                f"a resumed run keeps its stored settings; only steps may change, not {other}"
+            )
+        steps = config.get("steps") if steps is None else steps
+    config = RunConfig.from_dict(stored)
+    changes: dict[str, Any] = {}
+    if steps is not None:
+        changes["steps"] = steps
+    if switch_teacher is not None:
+        changes["teacher"] = switch_teacher
+    if changes:
         try:
-            teacher = explorer.env.teacher(include=teacher_sources(config.model.modalities))
-        except EnvError as error:
-            raise UserError(f"--modality: {error}") from None
-    if resume:
-        if changes:
-            folder.write_json("config.json", config.to_dict())
-    else:
+            config = dataclasses.replace(config, **changes)
+        except ValueError as error:
+            raise UserError(str(error)) from None
+    return config, changes
+
+
+def _make_teacher(
+    config: RunConfig, explorer: Explorer, make: Callable[[Environment], Any] | None
+) -> Any:
+    """The run's teacher: made by ``make``, a person at the prompt, or the simulated one."""
+    if make is not None:
+        return make(explorer.env)
+    if config.teacher == "prompt":
+        return PromptTeacher(explorer.env)
+    try:
+        return explorer.env.teacher(include=teacher_sources(config.model.modalities))
+    except EnvError as error:
+        raise UserError(f"--modality: {error}") from None
+
+
+def _create(folder: RunFolder, config: RunConfig, overwrite: bool) -> Any:
+    """Lock the folder (made now if need be) and start a new run in it; returns the lock. A
+    refusal (the folder is in use, or holds another run) leaves no folder it made behind."""
+    made = not folder.path.exists()
+    folder.path.mkdir(parents=True, exist_ok=True)
+    lock = None
+    try:
+        lock = folder.lock()
         folder.create(config.to_dict(), overwrite=overwrite)
+    except BaseException:
+        if lock is not None:
+            lock.release()
+        if made:
+            with contextlib.suppress(OSError):
+                folder.path.rmdir()  # only if still empty
+        raise
+    return lock
+
+
+def _replayed(record: Mapping[str, Any], number: int, path: Path, model: Any) -> Observation:
+    """The logged observation of line ``number``, validated as a fresh one would be."""
+    try:
+        observation = Observation(record["observation"])
+        model.validate(observation)
+    except (TypeError, ValueError) as error:
+        raise LogError(
+            f"{path}, line {number} (step {record['step']}): the logged observation is "
+            f"refused by the model: {error}; correct or delete that line (and those after "
+            "it) to resume"
+        ) from None
+    return observation
+
+
+def _run(
+    folder: RunFolder,
+    config: RunConfig,
+    explorer: Explorer,
+    teacher: Any,
+    resume: bool,
+    progress: bool,
+    tensorboard: bool,
+    on_step: Callable[[Explorer, Step, dict[str, float]], None] | None,
+) -> dict[str, Any]:
+    """The run itself, in a folder this process has locked (see :func:`explore`)."""
     rows: list[dict[str, float]] = []
     checkpoint = folder.load_checkpoint() if resume else None
     if checkpoint is not None:
@@ -250,11 +330,15 @@ def explore(
             ) from None
     collectors = default_collectors(ground_truth=has_ground_truth(config, explorer, rows))
     log = folder.observations()
+    log_path = folder.path / "observations.jsonl"
     if len(log) < explorer.state.steps:
         raise UserError(
-            f"{folder.path / 'observations.jsonl'} holds {len(log)} observations "
-            f"but the checkpoint {explorer.state.steps}"
+            f"{log_path} holds {len(log)} observations but the checkpoint {explorer.state.steps}"
         )
+    replay = [
+        (record, _replayed(record, number, log_path, explorer.filter.model))
+        for number, record in enumerate(log[explorer.state.steps :], explorer.state.steps + 1)
+    ]  # every logged observation checked before the first is learned again
     folder.truncate_log(len(log))
     monitor = (
         TensorBoardMonitor(
@@ -263,13 +347,36 @@ def explore(
         if tensorboard
         else None
     )
+    try:
+        return _steps(
+            folder, config, explorer, teacher, replay, rows, collectors, monitor, progress, on_step
+        )
+    finally:
+        if monitor is not None:
+            monitor.writer.close()  # again after finish(): nothing
+
+
+def _steps(
+    folder: RunFolder,
+    config: RunConfig,
+    explorer: Explorer,
+    teacher: Any,
+    replay: list[tuple[Mapping[str, Any], Observation]],
+    rows: list[dict[str, float]],
+    collectors: Any,
+    monitor: TensorBoardMonitor | None,
+    progress: bool,
+    on_step: Callable[[Explorer, Step, dict[str, float]], None] | None,
+) -> dict[str, Any]:
+    """Replay the logged steps after the checkpoint, then explore to the end."""
     if monitor is not None and not has_ground_truth(config, explorer, rows):
         monitor.note("run/ground_truth", NO_GROUND_TRUTH)
     T = total_steps(config, explorer)
+    person = getattr(teacher, "interactive", False)
     bar = tqdm(
         total=T,
         initial=explorer.state.steps,
-        disable=not progress,
+        disable=not progress or person,  # a bar would write into the person's prompt
         unit="step",
         desc=f"{config.planner.name} on {explorer.env.name}",
     )
@@ -298,11 +405,12 @@ def explore(
         else:
             bar.set_postfix(travel=f"{row['cumulative_m']:.0f}m")
 
-    for record in log[explorer.state.steps :]:  # logged but not in the checkpoint: replay
+    log_path = folder.path / "observations.jsonl"
+    for record, observation in replay:  # logged but not in the checkpoint: replay
         decision = explorer.ask()
         if decision.index != record["candidate"]:
             raise UserError(
-                f"{folder.path / 'observations.jsonl'} step {record['step']} went "
+                f"{log_path} step {record['step']} went "
                 f"to candidate {record['candidate']} but the replay chose "
                 f"{decision.index}: the log does not belong to this checkpoint"
             )
@@ -310,12 +418,24 @@ def explore(
             # A teacher with state (e.g. a deck of sentences) says the same again: advance it
             # so that the resumed run continues its draws exactly. A person is never re-asked.
             teacher.answer(decision.index)
-        learn(decision, Observation(record["observation"]))
+        learn(decision, observation)
     while explorer.state.steps < T and not explorer.should_stop():
         if not explorer.allowed().any():
             break
+        before = explorer.generator.get_state()
         decision = explorer.ask()
-        observation = teacher.answer(decision.index)
+        if person:
+            teacher.progress = (explorer.state.steps + 1, T)
+        try:
+            observation = teacher.answer(decision.index)
+        except QuitRequested as stop:
+            # Stopped before this step: the checkpoint is the state before its decision (the
+            # decision's random draws undone), so the resumed run takes it again, exactly.
+            bar.close()
+            explorer.generator.set_state(before)
+            save()
+            stop.out, stop.steps, stop.total = folder.path, explorer.state.steps, T
+            raise
         try:
             explorer.filter.model.validate(observation)
         except ValueError as error:
@@ -329,6 +449,8 @@ def explore(
         }
         if getattr(teacher, "last_sentence", None) is not None:
             record["sentence"] = teacher.last_sentence
+        if getattr(teacher, "last_answer", None) is not None:
+            record["answer"] = teacher.last_answer
         folder.append_observation(record)
         learn(decision, observation)
     bar.close()
@@ -336,6 +458,7 @@ def explore(
     summary = summarise(rows, config, explorer)
     folder.write_csv("steps.csv", rows, columns_of(collectors))
     folder.write_json("summary.json", summary)
+    write_run_concepts(folder.path, explorer, config)  # concepts.yaml: docs/concept_map.md
     figure = learned_figure(
         explorer, f"{explorer.env.name}, {config.planner.name}, step {explorer.state.steps}"
     )
@@ -345,5 +468,6 @@ def explore(
         monitor.finish(
             {k: v for k, v in config.flat().items() if v is not None},
             {k: v for k, v in summary.items() if isinstance(v, int | float)},
+            explorer,  # the last step's picture and PMI words
         )
     return summary
