@@ -5,6 +5,15 @@ here and the estimated probability that two observations share a concept one of 
 (measured over 20 seeds); the tolerances below are 0.03 and 0.02, five standard deviations.
 A wrong predictive or prior term moves either quantity by much more (e.g. dropping the
 (κ+1)/κ factor of the Student-t scale moves log p(X) by > 1).
+
+The filter with resample-move rejuvenation (``REJUVENATION``: Gibbs moves of past assignments
+after every resampling, over all past observations or a window of the latest and a random
+draw of older ones) must match the same enumeration: the move leaves the posterior invariant,
+so the log evidence and the pair posterior are unchanged in distribution. A broken move fails
+here (checked on every rejuvenated case of this file and of test_filter_exact_lk.py): without
+the downdate (the moved observation counted twice) log p(X) is off by 0.29 to 1.38; with the
+prior term of Eq. (qn) left out of the move's conditional by 0.06 to 0.19, and a pair
+posterior by up to 0.37.
 """
 
 from __future__ import annotations
@@ -43,6 +52,19 @@ def build(L: int, K: int, predictive: str) -> SpatialConceptModel:
     )
 
 
+#: Rejuvenation settings the exact tests run with: none (the paper's filter), two sweeps over
+#: every past observation after each step, and one sweep over a window of 2 (the latest and a
+#: random older one) every second step.
+REJUVENATION = {
+    "paper": {},
+    "all-past": {"rejuvenate": 2, "rejuvenate_window": 5, "rejuvenate_every": 1},
+    "window-2": {"rejuvenate": 1, "rejuvenate_window": 2, "rejuvenate_every": 2},
+}
+rejuvenation = pytest.mark.parametrize(
+    "rejuvenate", list(REJUVENATION.values()), ids=list(REJUVENATION)
+)
+
+
 def run_filter(model, words, n, *, resampling="multinomial", seed=0, R=20000, **kw):
     pf = ParticleFilter(model, R, resampling=resampling, seed=seed, **kw)
     for x, w in zip(XS[:n], words[:n], strict=True):
@@ -63,25 +85,29 @@ def filter_share(pf: ParticleFilter) -> float:
     return float((w * same).sum())
 
 
+@rejuvenation
 @pytest.mark.parametrize("resampling", sorted(RESAMPLERS))
-def test_log_evidence_and_pair_posterior_match_enumeration(resampling):
+def test_log_evidence_and_pair_posterior_match_enumeration(resampling, rejuvenate):
     log_z, share = exact(MULTIWORD, 5, 2, 2)
-    pf = run_filter(build(2, 2, "polya"), MULTIWORD, 5, resampling=resampling)
+    pf = run_filter(build(2, 2, "polya"), MULTIWORD, 5, resampling=resampling, **rejuvenate)
     assert pf.log_evidence == pytest.approx(log_z, abs=0.03)
     assert filter_share(pf) == pytest.approx(share, abs=0.02)
 
 
-def test_three_concepts_three_positions_paper_predictive():
+@rejuvenation
+def test_three_concepts_three_positions_paper_predictive(rejuvenate):
     # With one word per utterance the paper's predictive is the exact one.
     log_z, share = exact(ONE_WORD, 4, 3, 3)
-    pf = run_filter(build(3, 3, "paper"), ONE_WORD, 4)
+    pf = run_filter(build(3, 3, "paper"), ONE_WORD, 4, **rejuvenate)
     assert pf.log_evidence == pytest.approx(log_z, abs=0.03)
     assert filter_share(pf) == pytest.approx(share, abs=0.02)
 
 
-def test_weights_kept_without_resampling_match_enumeration():
+@rejuvenation
+def test_weights_kept_without_resampling_match_enumeration(rejuvenate):
+    # Rejuvenation moves weighted particles here (no resampling before most moves).
     log_z, share = exact(MULTIWORD, 4, 3, 3)
-    pf = run_filter(build(3, 3, "polya"), MULTIWORD, 4, ess_threshold=0.3)
+    pf = run_filter(build(3, 3, "polya"), MULTIWORD, 4, ess_threshold=0.3, **rejuvenate)
     assert pf.log_evidence == pytest.approx(log_z, abs=0.03)
     assert filter_share(pf) == pytest.approx(share, abs=0.02)
 

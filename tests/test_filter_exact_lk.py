@@ -12,7 +12,8 @@ distribution, P(i_n = i_m | X), both against tests/reference.py's enumeration of
 (C_1:N, i_1:N). R = 50000; over 20 seeds (both schemes below, both (L, K)) the filter's log
 evidence has a standard deviation of at most 0.0016 and the pair probabilities of at most
 0.0041 (largest error seen 0.005 and 0.011); the tolerances, 0.03 and 0.025, are more than six
-standard deviations.
+standard deviations. The same holds with resample-move rejuvenation (the last two settings:
+Gibbs moves of past assignments leave the posterior invariant).
 """
 
 from __future__ import annotations
@@ -84,8 +85,24 @@ def filtered(L: int, K: int, seed: int = 0, **kw) -> tuple[float, np.ndarray, np
 @pytest.mark.parametrize(("L", "K"), [(2, 3), (3, 2)])
 @pytest.mark.parametrize(
     "kw",
-    [{}, {"resampling": "systematic", "ess_threshold": 0.5}],
-    ids=["multinomial-every-step", "systematic-below-half"],
+    [
+        {},
+        {"resampling": "systematic", "ess_threshold": 0.5},
+        {"rejuvenate": 1, "rejuvenate_window": 4, "rejuvenate_every": 1},
+        {
+            "resampling": "systematic",
+            "ess_threshold": 0.5,
+            "rejuvenate": 2,
+            "rejuvenate_window": 2,
+            "rejuvenate_every": 2,
+        },
+    ],
+    ids=[
+        "multinomial-every-step",
+        "systematic-below-half",
+        "rejuvenated-every-step",
+        "systematic-below-half-rejuvenated",
+    ],
 )
 def test_filter_matches_enumeration_with_L_not_K_and_m0_not_zero(L, K, kw):
     log_z, same_c, same_i = exact(L, K)

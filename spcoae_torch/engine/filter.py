@@ -5,7 +5,10 @@ One :meth:`ParticleFilter.update` per observation, for all particles at once:
 1. sampling: (C_n, i_n) ~ q_n(l, k) ∝ q̃(l, k), the terms of Eq. (qn) (Appendix A.3);
 2. importance: ω_n = ω_{n-1} · Σ_{l,k} q̃(l, k), Eq. (weight) with Eq. (weight_sum_ci);
 3. resampling by a named scheme, every step (the paper) or when the effective sample size
-   drops below ``ess_threshold · R`` (then weights are kept and used downstream).
+   drops below ``ess_threshold · R`` (then weights are kept and used downstream);
+4. optionally (``rejuvenate > 0``, not in the paper), resample-move rejuvenation: Gibbs moves
+   of past assignments that leave the target invariant (:mod:`.rejuvenation`), so the weights
+   and the log evidence are unchanged; the particles then keep their own histories.
 
 The parameters Θ are integrated out; their posterior means per particle come from
 :meth:`ParticleFilter.posterior_means` (Appendix A.4). The running log evidence is the
@@ -15,25 +18,35 @@ standard SMC estimate log Ẑ_n = log Ẑ_{n-1} + log Σ_r W̄_{n-1}^r Σ_{l,k} 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import torch
 from torch import Tensor
 
 from spcoae_torch.engine.model import Encoded, SpatialConceptModel
-from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.engine.observation_log import ObservationLog
+from spcoae_torch.engine.particles import History, ParticleState
+from spcoae_torch.engine.rejuvenation import (
+    DEFAULT_EVERY,
+    DEFAULT_WINDOW,
+    Rejuvenation,
+    rejuvenate,
+)
 from spcoae_torch.engine.resampling import get_resampler
+from spcoae_torch.models.base import Component
 from spcoae_torch.rng import categorical
 
 
 @dataclass(frozen=True)
 class StepResult:
-    """What one update did: ``log_increment`` of the evidence, ESS before resampling."""
+    """What one update did: ``log_increment`` of the evidence, ESS before resampling, and
+    whether it resampled and rejuvenated."""
 
     log_increment: float
     ess: float
     resampled: bool
+    rejuvenated: bool = False
 
 
 def propagate(
@@ -55,12 +68,14 @@ def propagate(
     concept, position = choice // model.K, choice % model.K
     n_ci, stats = model.assign(state.n_ci, state.stats, batched, concept, position)
     prior_weights = torch.log_softmax(state.log_weights, dim=0)
+    genealogy, history = state.recorded(concept, position)
     new_state = ParticleState(
         n_ci=n_ci,
         stats=stats,
         log_weights=state.log_weights + log_increment,
         log_evidence=state.log_evidence + torch.logsumexp(prior_weights + log_increment, 0),
-        genealogy=state.genealogy.append(concept, position),
+        genealogy=genealogy,
+        history=history,
     )
     return new_state, log_increment
 
@@ -76,6 +91,10 @@ class ParticleFilter:
             resamples only when ESS < ``ess_threshold · R``.
         device, dtype: where the particles live (float64 on the CPU by default).
         seed: seeds the filter's own ``torch.Generator``.
+        rejuvenate: Gibbs sweeps of resample-move rejuvenation after the resampling of every
+            ``rejuvenate_every``-th step, over ``rejuvenate_window`` past observations
+            (:mod:`~spcoae_torch.engine.rejuvenation`); 0 (default) is the paper's filter,
+            which draws exactly the same random numbers as before rejuvenation existed.
     """
 
     def __init__(
@@ -88,6 +107,9 @@ class ParticleFilter:
         device: torch.device | str | None = None,
         dtype: torch.dtype = torch.float64,
         seed: int = 0,
+        rejuvenate: int = 0,
+        rejuvenate_window: int = DEFAULT_WINDOW,
+        rejuvenate_every: int = DEFAULT_EVERY,
     ) -> None:
         if not isinstance(num_particles, int) or num_particles < 1:
             raise ValueError(f"num_particles must be a positive int, got {num_particles!r}")
@@ -101,7 +123,18 @@ class ParticleFilter:
         self.dtype = dtype
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
+        self.rejuvenation = Rejuvenation(rejuvenate, rejuvenate_window, rejuvenate_every)
         self.state = model.init_state(num_particles, device=self.device, dtype=dtype)
+        self.observation_log: ObservationLog | None = None
+        if self.rejuvenation.active:
+            for c in model.components:
+                if type(c).remove is Component.remove:
+                    raise ValueError(
+                        f"rejuvenation needs the downdate of every component; {c.name!r} "
+                        f"({type(c).__name__}) has no remove()"
+                    )
+            self.state = replace(self.state, history=History.empty(num_particles, self.device))
+            self.observation_log = ObservationLog()
         self.just_resampled = True
 
     @property
@@ -142,6 +175,19 @@ class ParticleFilter:
                 state.normalized_weights(), self.generator, self.num_particles
             )
             state = state.select(ancestors)
+        rejuvenated = False
+        if self.observation_log is not None:
+            self.observation_log.append(encoded)
+            if self.rejuvenation.due(state.num_observations):
+                state = rejuvenate(
+                    self.model,
+                    state,
+                    self.observation_log,
+                    self.generator,
+                    sweeps=self.rejuvenation.sweeps,
+                    window=self.rejuvenation.window,
+                )
+                rejuvenated = True
         self.state = state
         self.just_resampled = resample
         for c in self.model.components:
@@ -151,6 +197,7 @@ class ParticleFilter:
             log_increment=float(self.state.log_evidence - before),
             ess=ess,
             resampled=resample,
+            rejuvenated=rejuvenated,
         )
 
     # -- what was learned ----------------------------------------------------------------------
@@ -173,7 +220,7 @@ class ParticleFilter:
     # -- checkpoints ---------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to resume exactly: tensors, RNG state, non-particle state."""
-        return {
+        out = {
             "tensors": {k: t.clone() for k, t in self.state.tensors().items()},
             "generator": self.generator.get_state(),
             "model": self.model.state_dict(),
@@ -187,6 +234,12 @@ class ParticleFilter:
                 "components": self.model.names,
             },
         }
+        if self.observation_log is not None:  # the paper's filter's checkpoint is unchanged
+            out["config"]["rejuvenate"] = self.rejuvenation.sweeps
+            out["config"]["rejuvenate_window"] = self.rejuvenation.window
+            out["config"]["rejuvenate_every"] = self.rejuvenation.every
+            out["observations"] = self.observation_log.tensors()
+        return out
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Restore :meth:`state_dict` output; refuses one made for another configuration."""
@@ -202,6 +255,20 @@ class ParticleFilter:
             }
             particle_state = ParticleState.from_tensors(tensors)
             generator_state = state["generator"]
+            rejuvenation = Rejuvenation(
+                int(config.get("rejuvenate", 0)),
+                int(config.get("rejuvenate_window", DEFAULT_WINDOW)),
+                int(config.get("rejuvenate_every", DEFAULT_EVERY)),
+            )
+            log = None
+            if rejuvenation.active:
+                log = ObservationLog.from_tensors(
+                    state["observations"], device=self.device, dtype=self.dtype
+                )
+                if particle_state.history is None or len(log) != particle_state.num_observations:
+                    raise ValueError(
+                        "a rejuvenating filter's checkpoint needs its histories and observations"
+                    )
         except (KeyError, TypeError, AttributeError) as error:
             raise ValueError(f"not a particle-filter checkpoint: missing {error}") from error
         self.model.load_state_dict(state["model"])
@@ -211,3 +278,5 @@ class ParticleFilter:
         self.resampling = config["resampling"]
         self._resample = get_resampler(self.resampling)
         self.ess_threshold = config["ess_threshold"]
+        self.rejuvenation = rejuvenation
+        self.observation_log = log

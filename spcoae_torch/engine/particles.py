@@ -75,6 +75,42 @@ class Genealogy:
 
 
 @dataclass(frozen=True)
+class History:
+    """Each particle's own assignment of every observation: ``concepts, positions [R, N]``.
+
+    The genealogy stores a step's assignments once and the ancestors that link them, which is
+    enough as long as a past assignment never changes after it was drawn. A move that changes
+    past assignments (the filter's rejuvenation, :mod:`spcoae_torch.engine.rejuvenation`)
+    makes the histories of two copies of one particle differ, so a filter that rejuvenates
+    keeps every particle's full history instead (``O(R N)`` memory; a step appends a column,
+    resampling takes rows).
+    """
+
+    concepts: Tensor
+    positions: Tensor
+
+    @classmethod
+    def empty(cls, num_particles: int, device: torch.device) -> History:
+        empty = torch.zeros(num_particles, 0, dtype=torch.long, device=device)
+        return cls(empty, empty.clone())
+
+    @property
+    def num_observations(self) -> int:
+        return self.concepts.shape[1]
+
+    def append(self, concept: Tensor, position: Tensor) -> History:
+        """The histories with the step's ``concept, position [R]`` as their last column."""
+        return History(
+            torch.cat([self.concepts, concept.unsqueeze(1)], 1),
+            torch.cat([self.positions, position.unsqueeze(1)], 1),
+        )
+
+    def select(self, ancestors: Tensor) -> History:
+        """The histories of particles ``ancestors [R]`` (resampling)."""
+        return History(self.concepts[ancestors], self.positions[ancestors])
+
+
+@dataclass(frozen=True)
 class ParticleState:
     """All particles at once (immutable: an update makes a new state).
 
@@ -85,6 +121,8 @@ class ParticleState:
         log_weights: ``[R]`` unnormalised log importance weights (0 after resampling).
         log_evidence: running estimate of log p(X_1:N) (a 0-dim tensor).
         genealogy: the assignments of every step (see :class:`Genealogy`).
+        history: ``None`` (the paper's filter: the genealogy holds the assignments), or every
+            particle's own history (see :class:`History`; the genealogy is then empty).
     """
 
     n_ci: Tensor
@@ -92,6 +130,7 @@ class ParticleState:
     log_weights: Tensor
     log_evidence: Tensor
     genealogy: Genealogy = field(default_factory=Genealogy)
+    history: History | None = None
 
     @property
     def num_particles(self) -> int:
@@ -99,10 +138,20 @@ class ParticleState:
 
     @property
     def num_observations(self) -> int:
+        if self.history is not None:
+            return self.history.num_observations
         return len(self.genealogy)
+
+    def recorded(self, concept: Tensor, position: Tensor) -> tuple[Genealogy, History | None]:
+        """The genealogy and history once a step's ``concept, position [R]`` are recorded."""
+        if self.history is not None:
+            return self.genealogy, self.history.append(concept, position)
+        return self.genealogy.append(concept, position), None
 
     @cached_property
     def _trace(self) -> tuple[Tensor, Tensor]:
+        if self.history is not None:
+            return self.history.concepts, self.history.positions
         if not len(self.genealogy):
             empty = torch.zeros(self.num_particles, 0, dtype=torch.long, device=self.n_ci.device)
             return empty, empty
@@ -129,6 +178,7 @@ class ParticleState:
             log_weights=torch.zeros_like(self.log_weights),
             log_evidence=self.log_evidence,
             genealogy=self.genealogy.resampled(ancestors),
+            history=None if self.history is None else self.history.select(ancestors),
         )
 
     def normalized_weights(self) -> Tensor:
@@ -150,6 +200,9 @@ class ParticleState:
         if len(self.genealogy):
             for key, t in self.genealogy.stacked().items():
                 flat[f"genealogy.{key}"] = t
+        if self.history is not None:
+            flat["history.concepts"] = self.history.concepts
+            flat["history.positions"] = self.history.positions
         for name, stats in self.stats.items():
             for key, t in stats.items():
                 flat[f"stats.{name}.{key}"] = t
@@ -166,10 +219,14 @@ class ParticleState:
                 stats.setdefault(name, {})[stat] = t
             elif key.startswith("genealogy."):
                 history[key.split(".", 1)[1]] = t
+        own = None
+        if "history.concepts" in flat:
+            own = History(flat["history.concepts"], flat["history.positions"])
         return cls(
             n_ci=flat["n_ci"],
             stats=stats,
             log_weights=flat["log_weights"],
             log_evidence=flat["log_evidence"],
             genealogy=Genealogy.from_stacked(history) if history else Genealogy(),
+            history=own,
         )

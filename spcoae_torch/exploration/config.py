@@ -33,6 +33,7 @@ from typing import Any
 import yaml
 
 from spcoae_torch.engine import RESAMPLERS, Hyperparameters
+from spcoae_torch.engine.rejuvenation import DEFAULT_EVERY, DEFAULT_WINDOW
 from spcoae_torch.envs import DEFAULT_CLEARANCE, DEFAULT_SPACING, MODES
 from spcoae_torch.errors import UserError
 from spcoae_torch.exploration.modalities import check_modalities
@@ -193,9 +194,34 @@ class FilterConfig:
         cli=False,
     )
     device: str = option("cpu", "cpu, cuda or cuda:N", flag="device")
+    rejuvenate: int = option(
+        0,
+        "resample-move rejuvenation: Gibbs sweeps over past observations after resampling "
+        "(0: the paper's filter)",
+        flag="rejuvenate",
+    )
+    rejuvenate_window: int = option(
+        DEFAULT_WINDOW,
+        "observations each rejuvenation sweep moves: the latest half and a random draw of "
+        "the older ones",
+        flag="rejuvenate-window",
+    )
+    rejuvenate_every: int = option(
+        DEFAULT_EVERY, "rejuvenate after every N-th step", flag="rejuvenate-every"
+    )
 
     def __post_init__(self) -> None:
         _positive_int(self.particles, "filter.particles (--particles)")
+        if (
+            isinstance(self.rejuvenate, bool)
+            or not isinstance(self.rejuvenate, int)
+            or self.rejuvenate < 0
+        ):
+            raise ValueError(
+                f"filter.rejuvenate (--rejuvenate) must be an integer >= 0, got {self.rejuvenate!r}"
+            )
+        _positive_int(self.rejuvenate_window, "filter.rejuvenate_window (--rejuvenate-window)")
+        _positive_int(self.rejuvenate_every, "filter.rejuvenate_every (--rejuvenate-every)")
         check_choices(self)
         if self.ess_threshold is not None:
             _number(self.ess_threshold, "filter.ess_threshold")

@@ -75,6 +75,9 @@ def build_explorer(config: RunConfig, env: Environment | None = None) -> Explore
         resampling=config.filter.resampling,
         ess_threshold=config.filter.ess_threshold,
         dtype=torch.float64 if config.filter.device == "cpu" else torch.float32,
+        rejuvenate=config.filter.rejuvenate,
+        rejuvenate_window=config.filter.rejuvenate_window,
+        rejuvenate_every=config.filter.rejuvenate_every,
     )
     return Explorer(
         pf,

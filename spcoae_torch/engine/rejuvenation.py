@@ -1,0 +1,147 @@
+"""Resample-move rejuvenation of the filter's particles (Gilks & Berzuini 2001).
+
+The paper's filter never revisits an assignment once drawn, so after many resamplings only a
+few distinct histories of the early observations survive (path degeneracy; Chopin 2002,
+Fearnhead 2004 for mixtures): more particles do not help. Resample-move cures it: after the
+resampling of step n, every particle takes ``sweeps`` collapsed Gibbs moves over the (C_m, i_m)
+of a window of past observations m, each drawn from its full conditional under the filter's
+target p(C_1:n, i_1:n | X_1:n) given the particle's other assignments:
+
+    p(C_m = l, i_m = k | rest) ∝ q̃_m(l, k) computed with observation m taken out of its slot
+    (``model.remove``), the terms of Eq. (qn),
+
+the batch posterior's move (:func:`spcoae_torch.engine.gibbs.gibbs_site`), for all particles
+at once. A Gibbs kernel leaves the target invariant, so a particle system properly weighted
+for it stays so after the move: the weights and the running log evidence are unchanged (also
+when the ESS rule skipped the resampling and the weights are not uniform), and the evidence
+estimate stays unbiased (Gilks & Berzuini 2001, §3).
+
+**The window** (``window = W`` sites per sweep): the last ⌈W/2⌉ observations and ⌊W/2⌋ drawn
+uniformly, without replacement, from the older ones, a fresh draw at each rejuvenation; each
+sweep visits them in a random order. Why both halves:
+
+- the recent observations were assigned by q_n from the data seen *before* them only, with the
+  least information, and they are where the particles still differ; moving them first
+  corrects the new observation's assignment and its neighbours';
+- path degeneracy is a property of the *old* observations: their assignments are shared by
+  almost every particle. A uniform draw of them reaches every past observation (an old one is
+  visited at rate ⌊W/2⌋ / (n − ⌈W/2⌉) per rejuvenation, about (W/2) log(N) times over a run
+  of N steps when every step rejuvenates), at a cost fixed by W rather than growing with n;
+- the schedule (which sites, in which order) is drawn from the filter's generator
+  independently of the particles' states and shared by all of them, which keeps every site
+  update an exact Gibbs step and lets the observation's value broadcast over the particles
+  (``x [1, *event]``), so a site costs about one filter step without its resampling.
+
+Each particle keeps its own history (:class:`~spcoae_torch.engine.particles.History`; the
+genealogy cannot represent moved histories) and the filter keeps the observations' encoded
+values once (:class:`~spcoae_torch.engine.observation_log.ObservationLog`) for the downdates.
+
+Exactness. The move is an exact Gibbs step when every component's predictive is exchangeable
+(:meth:`~spcoae_torch.models.base.Component.exchangeable`: positions, vision, the Pólya word
+predictive, and the paper's word predictive with one word per bag, Experiment I) and the
+vocabulary is fixed. With the paper's plug-in predictive and bags of several words the filter's
+target depends on the order of the data and the move is not exactly invariant for it; with a
+growing vocabulary the filter scored each observation over the words known then, the move over
+the words known now.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from spcoae_torch.engine.gibbs import gibbs_site
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.engine.observation_log import ObservationLog
+from spcoae_torch.engine.particles import History, ParticleState
+
+#: The defaults of ``--rejuvenate-window`` and ``--rejuvenate-every`` (benchmarks/rejuvenation.py).
+DEFAULT_WINDOW = 10
+DEFAULT_EVERY = 5
+
+
+@dataclass(frozen=True)
+class Rejuvenation:
+    """When and how much the filter rejuvenates.
+
+    Attributes:
+        sweeps: Gibbs sweeps over the window per rejuvenation; 0 is the paper's filter.
+        window: W, the observations moved per sweep (see the module).
+        every: rejuvenate after every ``every``-th step (when n is a multiple of it).
+    """
+
+    sweeps: int = 0
+    window: int = DEFAULT_WINDOW
+    every: int = DEFAULT_EVERY
+
+    def __post_init__(self) -> None:
+        for name, low in (("sweeps", 0), ("window", 1), ("every", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"rejuvenation {name} must be an int >= {low}, got {value!r}")
+
+    @property
+    def active(self) -> bool:
+        return self.sweeps > 0
+
+    def due(self, num_observations: int) -> bool:
+        """Whether the step that brought the count to ``num_observations`` rejuvenates."""
+        return self.active and num_observations % self.every == 0
+
+
+def window_sites(num_observations: int, window: int, generator: torch.Generator) -> list[int]:
+    """The observations one rejuvenation moves: the last ⌈W/2⌉ and ⌊W/2⌋ older ones drawn
+    uniformly without replacement (all of them when ``num_observations <= W``)."""
+    n = num_observations
+    if n <= window:
+        return list(range(n))
+    recent = (window + 1) // 2
+    older = n - recent
+    drawn = torch.randperm(older, generator=generator, device=generator.device)
+    return sorted(drawn[: window - recent].tolist()) + list(range(older, n))
+
+
+def rejuvenate(
+    model: SpatialConceptModel,
+    state: ParticleState,
+    log: ObservationLog,
+    generator: torch.Generator,
+    *,
+    sweeps: int,
+    window: int,
+) -> ParticleState:
+    """``sweeps`` Gibbs sweeps of every particle over a window of past observations.
+
+    Args:
+        state: particles with their own :class:`History` ``[R, n]`` and ``n`` observations.
+        log: the ``n`` observations' encoded values.
+
+    Returns the moved state: counts ``n_ci [R, L, K]``, statistics and histories changed, the
+    log weights ``[R]`` and the log evidence unchanged.
+    """
+    if state.history is None:
+        raise ValueError("rejuvenation needs every particle's own history (History)")
+    n = state.num_observations
+    if len(log) != n:
+        raise ValueError(f"{n} observations learned but {len(log)} logged")
+    if n == 0 or sweeps == 0:
+        return state
+    sites = torch.tensor(window_sites(n, window, generator), dtype=torch.long)
+    concepts, positions = state.history.concepts.clone(), state.history.positions.clone()
+    n_ci, stats = state.n_ci, state.stats
+    for _ in range(sweeps):
+        shuffle = torch.randperm(len(sites), generator=generator, device=generator.device)
+        for m in sites[shuffle.cpu()].tolist():
+            n_ci, stats, c, i, _ = gibbs_site(
+                model, n_ci, stats, log.at(m), concepts[:, m], positions[:, m], generator
+            )
+            concepts[:, m], positions[:, m] = c, i
+    return ParticleState(
+        n_ci=n_ci,
+        stats=stats,
+        log_weights=state.log_weights,
+        log_evidence=state.log_evidence,
+        genealogy=state.genealogy,
+        history=History(concepts, positions),
+    )
