@@ -20,6 +20,7 @@ COMMAND_MODULES: list[str] = [
     "spcoae_torch.cli.exp2",
     "spcoae_torch.cli.exp1",
     "spcoae_torch.cli.prelim",
+    "spcoae_torch.cli.posterior",
 ]
 
 
