@@ -21,6 +21,10 @@ COMMAND_MODULES: list[str] = [
     "spcoae_torch.cli.exp1",
     "spcoae_torch.cli.prelim",
     "spcoae_torch.cli.posterior",
+    "spcoae_torch.cli.show_run",
+    "spcoae_torch.cli.export",
+    "spcoae_torch.cli.where",
+    "spcoae_torch.cli.what",
 ]
 
 

@@ -4,13 +4,16 @@ As in N. Chopin's ``particles.collectors``: a collector has ``columns`` and
 ``fetch(explorer, step) -> {column: value}``; a run records with a list of them (the columns of
 ``steps.csv`` are theirs, in order), so a new measure is one class here and one entry in the
 list, and a measure that needs what a run lacks (the ARIs need a ground truth) is left out of
-that run's list instead of being filled with meaningless numbers.
+that run's list instead of being filled with meaningless numbers. Each collector rounds its
+values to what they mean (:attr:`Collector.decimals`: 1e-6 m for positions and travel, four
+digits of an ARI), so ``steps.csv``, the checkpoint's rows and TensorBoard hold the same numbers.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -24,16 +27,26 @@ class Collector(ABC):
     """One group of columns of a step's row."""
 
     columns: tuple[str, ...] = ()
+    #: Decimal places each column is rounded to (a column not named is kept as it is).
+    decimals: Mapping[str, int] = MappingProxyType({})
 
     @abstractmethod
     def fetch(self, explorer: Explorer, step: Step) -> dict[str, float]:
         """The values of :attr:`columns` after ``step``."""
+
+    def rounded(self, values: Mapping[str, Any]) -> dict[str, Any]:
+        """``values`` with each column of :attr:`decimals` rounded (NaN stays NaN)."""
+        return {
+            k: round(float(v), self.decimals[k]) if k in self.decimals else v
+            for k, v in values.items()
+        }
 
 
 class Where(Collector):
     """The step number, the candidate chosen and its coordinates (metres)."""
 
     columns = ("step", "candidate", "x", "y")
+    decimals = MappingProxyType({"x": 6, "y": 6})
 
     def fetch(self, explorer: Explorer, step: Step) -> dict[str, float]:
         d = step.decision
@@ -50,6 +63,7 @@ class GroundTruthScores(Collector):
     candidates) and with predictive padding (every candidate), as in the paper."""
 
     columns = ("ari_C", "ari_i", "ari_C_padded", "ari_i_padded")
+    decimals = MappingProxyType(dict.fromkeys(columns, 4))
 
     def fetch(self, explorer: Explorer, step: Step) -> dict[str, float]:
         pf = explorer.filter
@@ -68,6 +82,7 @@ class Travel(Collector):
     """The step's path length and the run's total, in cells (the paper's unit) and metres."""
 
     columns = ("travel_cells", "travel_m", "cumulative_cells", "cumulative_m")
+    decimals = MappingProxyType(dict.fromkeys(columns, 6))  # 1e-6 m; cells of 5 cm: 5e-8 m
 
     def fetch(self, explorer: Explorer, step: Step) -> dict[str, float]:
         d = step.decision
@@ -84,6 +99,7 @@ class InformationGainSpread(Collector):
     planner without IG)."""
 
     columns = ("ig_max", "ig_min", "ig_mean", "ig_std")
+    decimals = MappingProxyType(dict.fromkeys(columns, 6))  # micro-nats
 
     def fetch(self, explorer: Explorer, step: Step) -> dict[str, float]:
         d = step.decision
@@ -103,6 +119,7 @@ class FilterHealth(Collector):
     weighted numbers of concepts and position distributions in use."""
 
     columns = ("ess", "concepts_used", "positions_used")
+    decimals = MappingProxyType({"ess": 3, "concepts_used": 4, "positions_used": 4})
 
     def fetch(self, explorer: Explorer, step: Step) -> dict[str, float]:
         pf = explorer.filter
@@ -119,6 +136,7 @@ class Timing(Collector):
     """Seconds of the decision and of the update."""
 
     columns = ("seconds_decision", "seconds_update")
+    decimals = MappingProxyType(dict.fromkeys(columns, 6))  # microseconds
 
     def fetch(self, explorer: Explorer, step: Step) -> dict[str, float]:
         return {"seconds_decision": step.decision.seconds, "seconds_update": step.seconds_update}
@@ -128,6 +146,7 @@ class Evidence(Collector):
     """The running log evidence ``log p(X_1:n)`` estimated by the filter."""
 
     columns = ("log_evidence",)
+    decimals = MappingProxyType({"log_evidence": 6})
 
     def fetch(self, explorer: Explorer, step: Step) -> dict[str, float]:
         return {"log_evidence": explorer.filter.log_evidence}
@@ -155,8 +174,9 @@ def columns_of(collectors: Sequence[Collector]) -> list[str]:
 def measure(
     explorer: Explorer, step: Step, collectors: Sequence[Collector] | None = None
 ) -> dict[str, Any]:
-    """One row: every collector's values after ``step`` (default: :func:`default_collectors`)."""
+    """One row: every collector's values after ``step`` (default: :func:`default_collectors`),
+    rounded (:meth:`Collector.rounded`)."""
     row: dict[str, Any] = {}
     for collector in collectors if collectors is not None else default_collectors():
-        row.update(collector.fetch(explorer, step))
+        row.update(collector.rounded(collector.fetch(explorer, step)))
     return row

@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import unicodedata
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import matplotlib
 
@@ -13,9 +14,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib import font_manager  # noqa: E402
-from matplotlib.patches import Ellipse  # noqa: E402
+from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Ellipse, Patch  # noqa: E402
+from matplotlib.transforms import Affine2D  # noqa: E402
 
-from spcoae_torch.envs import Environment  # noqa: E402
+from spcoae_torch.envs import Environment, OccupancyMap  # noqa: E402
 from spcoae_torch.envs.render import draw_map, known_bounds, place_colours  # noqa: E402
 from spcoae_torch.envs.sigverse import ENGLISH  # noqa: E402
 
@@ -80,16 +83,19 @@ def draw_learned(
     labels: Mapping[int, str] | None = None,
     visited: np.ndarray | None = None,
     title: str = "",
+    legend: bool = False,
 ) -> None:
     """Draw one particle's learned model on the map.
 
     Args:
         concepts: ``[A]`` the concept of every candidate (padded); the colour of its point.
-        means, covariances: ``[K', 2]`` and ``[K', 2, 2]`` of the position distributions in use.
+        means, covariances: ``[K', 2]`` and ``[K', 2, 2]`` of the position distributions in use,
+            each drawn as its 2σ ellipse {x : (x − μ)ᵀ Σ⁻¹ (x − μ) = 4}.
         slot_concepts: ``[K']`` the concept most associated with each (the ellipse colour).
-        path: ``[P, 2]`` the robot's path so far.
+        path: ``[P, 2]`` the robot's path so far; its last point is the robot.
         labels: text per drawn distribution (e.g. its top words), by row of ``means``.
         visited: ``[A]`` bool; visited candidates are drawn with a thick edge.
+        legend: add a legend below the map saying what each mark is.
     """
     draw_map(ax, env.map)
     colours = place_colours(
@@ -127,6 +133,130 @@ def draw_learned(
     ax.set_title(title, fontsize=9)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
+    if legend:
+        ax.legend(
+            handles=learned_legend(visited is not None, path is not None and len(path) > 0),
+            loc="upper center",
+            bbox_to_anchor=(0.5, -0.09),
+            ncol=3,
+            fontsize=7,
+            frameon=False,
+        )
+
+
+def learned_legend(visited: bool = True, path: bool = True) -> list[Any]:
+    """Legend handles for :func:`draw_learned`'s marks."""
+    grey = "#7f7f7f"
+    handles: list[Any] = [
+        Line2D(
+            [],
+            [],
+            ls="",
+            marker="o",
+            ms=5,
+            mfc=grey,
+            mec="black",
+            mew=0.3,
+            label="candidate (colour: its concept)",
+        ),
+        Patch(fill=False, ec=grey, lw=2, label="position distribution (2σ ellipse)"),
+        Patch(fill=True, fc="white", ec="none", label="label: words of positive PMI"),
+    ]
+    if visited:
+        handles.insert(
+            1,
+            Line2D(
+                [],
+                [],
+                ls="",
+                marker="o",
+                ms=5,
+                mfc=grey,
+                mec="black",
+                mew=1.4,
+                label="visited candidate",
+            ),
+        )
+    if path:
+        handles += [
+            Line2D([], [], color="#d62728", lw=0.8, alpha=0.7, label="path"),
+            Line2D([], [], ls="", marker="o", ms=6, color="#d62728", label="robot"),
+        ]
+    return handles
+
+
+def draw_density(
+    ax: plt.Axes,
+    occupancy: OccupancyMap,
+    density: np.ndarray,
+    *,
+    goal: np.ndarray | None = None,
+    candidates: np.ndarray | None = None,
+    probabilities: np.ndarray | None = None,
+    title: str = "",
+    label: str = "p(x | S) [1/m²]",
+) -> None:
+    """Draw a density over the map, e.g. p(x | S) of ``spcoae where``.
+
+    Args:
+        density: ``[H, W]`` its values at the centres of the grid's cells (rows from the
+            top, as the grid); values below a thousandth of the largest are not drawn.
+        goal: ``[2]`` a point to mark with a star.
+        candidates, probabilities: ``[k, 2]`` points to mark and ``[k]`` their
+            probabilities, written beside them.
+    """
+    draw_map(ax, occupancy)
+    shown = np.ma.masked_less(density, density.max() * 1e-3)
+    x0, y0, yaw = occupancy.origin
+    image = ax.imshow(
+        shown,
+        cmap="viridis",
+        alpha=0.8,
+        extent=occupancy.extent,
+        origin="upper",
+        interpolation="nearest",
+        zorder=2,
+    )
+    if yaw:
+        image.set_transform(Affine2D().rotate_around(x0, y0, yaw) + ax.transData)
+    ax.figure.colorbar(image, ax=ax, shrink=0.7, label=label)
+    if candidates is not None and len(candidates):
+        ax.scatter(
+            candidates[:, 0],
+            candidates[:, 1],
+            s=30,
+            facecolors="none",
+            edgecolors="#d62728",
+            linewidths=1.2,
+            zorder=4,
+            label="best candidates",
+        )
+        if probabilities is not None:
+            for (x, y), p in zip(candidates, probabilities, strict=True):
+                ax.annotate(
+                    f"{p:.2f}",
+                    (x, y),
+                    xytext=(4, 4),
+                    textcoords="offset points",
+                    fontsize=7,
+                    color="#d62728",
+                    zorder=5,
+                )
+    if goal is not None:
+        ax.plot(
+            *goal, marker="*", ms=14, color="#ff7f0e", mec="black", ls="", zorder=6, label="goal"
+        )
+    x_lo, x_hi, y_lo, y_hi = known_bounds(occupancy)
+    ax.set_xlim(x_lo, x_hi)
+    ax.set_ylim(y_lo, y_hi)
+    ax.set_aspect("equal")
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    if goal is not None or candidates is not None:
+        ax.legend(
+            loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=7, frameon=False
+        )
 
 
 def figure_grid(count: int, width: float = 5.0) -> tuple[plt.Figure, Sequence[plt.Axes]]:
