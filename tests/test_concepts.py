@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import json
+import re
 import shutil
 from collections import Counter
 from pathlib import Path
@@ -31,6 +32,7 @@ from spcoae_torch.exploration.session import explore, restore_explorer
 
 ROOT = Path(__file__).resolve().parents[1]
 SCHEMA = json.loads((ROOT / "docs" / "concept_map.schema.json").read_text())
+README = ROOT / "README.md"
 PARTICLES = 300
 
 
@@ -304,3 +306,28 @@ def test_steps_csv_is_rounded_to_what_the_values_mean(run):
             assert round(float(row[key]), places) == float(row[key]), (key, row[key])
     summary = json.loads((run / "summary.json").read_text())
     assert summary["ari_C_padded"] == float(rows[-1]["ari_C_padded"])
+
+
+def readme_commands() -> list[tuple[list[str], str]]:
+    """The commands of the README's "Using what was learned" and the output it shows."""
+    text = README.read_text()
+    section = text[text.index("## Using what was learned") :]
+    section = section[: section.index("\n## ", 1)]
+    return [
+        (command.split(), shown)
+        for command, shown in re.findall(r"```\n\$ spcoae (.*?)\n(.*?)```", section, re.S)
+    ]
+
+
+def test_the_readme_shows_what_the_commands_print(run, tmp_path, capsys):
+    """The README's outputs are this fixture's run (the README's run: same settings, seed)."""
+    commands = readme_commands()
+    assert [argv[0] for argv, _ in commands] == ["export", "where", "what", "show-run"]
+    for argv, shown in commands:
+        argv = [str(run) if a == "runs/default-ig-cost-seed0" else a for a in argv]
+        if "--out" in argv:
+            i = argv.index("--out") + 1
+            shown = shown.replace(f"wrote {argv[i]}", f"wrote {tmp_path / argv[i]}")
+            argv[i] = str(tmp_path / argv[i])
+        assert main(argv) == 0
+        assert capsys.readouterr().out == shown.replace("runs/default-ig-cost-seed0", str(run))
