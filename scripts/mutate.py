@@ -103,7 +103,11 @@ MODULES: dict[str, tuple[str, list[str]]] = {
     ),
     "resampling": (
         "spcoae_torch/engine/resampling.py",
-        ["tests/test_resampling.py", "tests/test_filter_exact.py"],
+        [
+            "tests/test_resampling_definition.py",
+            "tests/test_resampling.py",
+            "tests/test_filter_exact.py",
+        ],
     ),
     "information_gain": (
         "spcoae_torch/planners/information_gain.py",
