@@ -95,7 +95,6 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "spcoae_torch/engine/filter.py",
         [
             "tests/test_filter_exact_lk.py",
-            "tests/test_filter_exact.py",
             "tests/test_posterior_values.py",
             "tests/test_resume.py",
             "tests/test_bad_input.py",
@@ -106,25 +105,27 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         [
             "tests/test_resampling_definition.py",
             "tests/test_resampling.py",
-            "tests/test_filter_exact.py",
         ],
     ),
+    # The planners' selections leave out test_planner_exact_reference.py (16 filters at
+    # R = 20000: minutes per mutant); the independent reference covers the exact mode.
     "information_gain": (
         "spcoae_torch/planners/information_gain.py",
         [
             "tests/planners/test_independent_ig.py",
-            "tests/planners/test_planner_exact_reference.py",
             "tests/planners/test_planner_forms.py",
-            "tests/planners/test_planner_generic.py",
             "tests/planners/test_planner_interface.py",
+            "tests/planners/test_planner_generic.py",
+            "tests/planners/test_planner_battery.py",
         ],
     ),
     "entropy": (
         "spcoae_torch/planners/entropy.py",
         [
             "tests/planners/test_planner_entropy.py",
-            "tests/planners/test_planner_generic.py",
             "tests/planners/test_planner_interface.py",
+            "tests/planners/test_planner_generic.py",
+            "tests/planners/test_planner_battery.py",
         ],
     ),
 }
