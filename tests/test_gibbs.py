@@ -41,6 +41,7 @@ from spcoae_torch.engine.observation_log import ObservationLog, encode_observati
 from spcoae_torch.models.bag_of_words import BagOfWords
 from spcoae_torch.models.gaussian_position import GaussianPosition
 from spcoae_torch.observation import Observation
+from spcoae_torch.records.metrics import batched_ari
 
 #: The last observation has no words at all (the modality is missing, not an empty bag).
 WORDS = [["a"], ["a", "b"], [], None]
@@ -243,7 +244,12 @@ def test_chains_from_the_truth_and_from_random_labels_agree():
         torch.where(use, c0, sampler.concepts), torch.where(use, i0, sampler.positions)
     )
     samples = sampler.run(40, burn_in=20)
-    report = convergence(samples, truth, ["truth", "truth", "random", "random"])
+    T = samples.concepts.shape[0]
+    scores = {
+        "ari_C": batched_ari(truth, samples.concepts.flatten(0, 1)).view(T, 4),
+        "ari_i": batched_ari(truth, samples.positions.flatten(0, 1)).view(T, 4),
+    }
+    report = convergence(samples, scores, ["truth", "truth", "random", "random"])
     assert report["spread_log_joint"] < 3.0
     assert report["spread_ari_C"] < 0.05 and report["spread_ari_i"] < 0.05
     assert report["expected_ari_C"] > 0.95

@@ -130,7 +130,7 @@ def posterior_of_run(
     from spcoae_torch.exploration.run_store import RunFolder
     from spcoae_torch.exploration.session import load_run_environment, restore_explorer
     from spcoae_torch.observation import Observation
-    from spcoae_torch.records.metrics import weighted_ari
+    from spcoae_torch.records.metrics import batched_ari, weighted_ari
 
     folder = RunFolder(path)
     config = RunConfig.from_dict(folder.config())
@@ -179,7 +179,14 @@ def posterior_of_run(
     start = time.perf_counter()
     samples = sampler.run(sweeps, burn_in=burn_in)
     seconds = time.perf_counter() - start
-    report = convergence(samples, truth, starts)
+    scores = None
+    if truth is not None:
+        T = samples.concepts.shape[0]
+        scores = {
+            "ari_C": batched_ari(truth, samples.concepts.flatten(0, 1)).view(T, chains),
+            "ari_i": batched_ari(truth, samples.positions.flatten(0, 1)).view(T, chains),
+        }
+    report = convergence(samples, scores, starts)
     batch: dict[str, Any] = {
         "chains": chains,
         "sweeps": sweeps,

@@ -63,7 +63,7 @@ from spcoae_torch.rng import categorical
 Kind = Literal["C", "i"]
 
 
-def _where_rows(mask: Tensor, new: Stats, old: Stats) -> Stats:
+def where_rows(mask: Tensor, new: Stats, old: Stats) -> Stats:
     """``new`` where ``mask [B]`` holds, else ``old``: every tensor ``[B, ...]``."""
     out = {}
     for key, t in new.items():
@@ -173,7 +173,7 @@ def gibbs_site(
     for c in model.components:
         if c.name in x:
             same = new_c == concept if c.attach == "C" else new_i == position
-            new_stats[c.name] = _where_rows(same, dict(stats[c.name]), new_stats[c.name])
+            new_stats[c.name] = where_rows(same, dict(stats[c.name]), new_stats[c.name])
     old = concept * model.K + position
     delta = logits.gather(-1, choice.unsqueeze(-1)) - logits.gather(-1, old.unsqueeze(-1))
     return new_ci, new_stats, new_c, new_i, delta.squeeze(-1)
@@ -351,7 +351,7 @@ class GibbsSampler:
                 x = self.values[c.name][n]
                 ok = valid & self.present[c.name][n]
                 s = scratch[c.name]
-                scratch[c.name] = _where_rows(ok, c.update(c.update(s, x, group), x, merged), s)
+                scratch[c.name] = where_rows(ok, c.update(c.update(s, x, group), x, merged), s)
             cell = torch.nn.functional.one_hot(group * S_other + other[rows, n], 2 * S_other)
             alloc = alloc + (cell.to(self.dtype) * valid.unsqueeze(-1)).view(B, 2, S_other)
 
@@ -491,23 +491,21 @@ def split_rhat(trace: Tensor) -> float:
 
 
 def convergence(
-    samples: Samples, truth: Tensor | None = None, starts: Sequence[str] | None = None
+    samples: Samples,
+    scores: Mapping[str, Tensor] | None = None,
+    starts: Sequence[str] | None = None,
 ) -> dict[str, Any]:
-    """Do the chains agree? Per chain the mean and best log joint of the kept draws and, with
-    ``truth [N]``, the mean ARI of C and of i against it; across chains the spread (largest
-    minus smallest chain mean) of each, and the split R-hat of the log joint.
-
-    ``starts`` names each chain's start (``"truth"``, ``"random"``), reported with it.
+    """Do the chains agree? Per chain the mean and best log joint of the kept draws and the
+    mean of every score (``scores``: name -> ``[T, B]`` per kept draw, e.g. the ARI of C
+    against the ground truth); across chains the spread (largest minus
+    smallest chain mean) of each, the split R-hat of the log joint, and each score's mean
+    over every draw (``expected_NAME``). ``starts`` names each chain's start (``"truth"``,
+    ``"random"``), reported with it.
     """
-    from spcoae_torch.records.metrics import batched_ari
-
-    T, B, N = samples.concepts.shape
     lj = samples.log_joint.to(torch.float64)
+    B = lj.shape[1]
+    scores = dict(scores or {})
     chains: list[dict[str, Any]] = []
-    ari_c = ari_i = None
-    if truth is not None:
-        ari_c = batched_ari(truth, samples.concepts.reshape(T * B, N)).view(T, B)
-        ari_i = batched_ari(truth, samples.positions.reshape(T * B, N)).view(T, B)
     for b in range(B):
         entry: dict[str, Any] = {
             "mean_log_joint": float(lj[:, b].mean()),
@@ -515,9 +513,8 @@ def convergence(
         }
         if starts is not None:
             entry["start"] = starts[b]
-        if ari_c is not None and ari_i is not None:
-            entry["ari_C"] = float(ari_c[:, b].mean())
-            entry["ari_i"] = float(ari_i[:, b].mean())
+        for name, values in scores.items():
+            entry[name] = float(values[:, b].to(torch.float64).mean())
         chains.append(entry)
 
     def spread(key: str) -> float:
@@ -531,11 +528,9 @@ def convergence(
         "best_log_joint": float(lj.max()),
         "accepted": dict(samples.accepted),
     }
-    if ari_c is not None and ari_i is not None:
-        report["expected_ari_C"] = float(ari_c.mean())
-        report["expected_ari_i"] = float(ari_i.mean())
-        report["spread_ari_C"] = spread("ari_C")
-        report["spread_ari_i"] = spread("ari_i")
+    for name, values in scores.items():
+        report[f"expected_{name}"] = float(values.to(torch.float64).mean())
+        report[f"spread_{name}"] = spread(name)
     return report
 
 
@@ -562,4 +557,5 @@ __all__ = [
     "log_joint",
     "split_rhat",
     "truth_start",
+    "where_rows",
 ]
