@@ -483,8 +483,7 @@ def softmax(logits: Tensor) -> Tensor:
 
 def _finite_max(t: Tensor, dim: int) -> Tensor:
     """``amax`` along ``dim`` (kept), 0 where it is not finite (a row of ``-inf``)."""
-    peak = t.amax(dim, keepdim=True)
-    return torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
+    return t.amax(dim, keepdim=True).nan_to_num_(nan=0.0, posinf=0.0, neginf=0.0)
 
 
 def _aligned(t: Tensor, letters: str, target: str) -> Tensor:
@@ -547,9 +546,8 @@ def log_einsum(
         out = product.log_() + b_shift + a_shift
     else:
         out = product.log_() + a_shift + b_shift
-    bad = ~torch.isfinite(out)
-    if bool(bad.any()):
-        where = bad.nonzero(as_tuple=True)
+    if not bool(torch.isfinite(out.sum())):  # one pass: the sum of finite logs is finite
+        where = (~torch.isfinite(out)).nonzero(as_tuple=True)
         shape = (*out.shape, log_a.shape[a_letters.index(k)])
         terms = (
             _aligned(log_a, a_letters, full).expand(shape)[where]
