@@ -22,7 +22,7 @@ from test_filter_exact_lk import PAIRS, VOCABULARY, WORDS, XS, H, build, exact
 
 from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.engine.factory import paper_model
-from spcoae_torch.engine.gibbs import build_statistics
+from spcoae_torch.engine.gibbs import build_statistics, gibbs_site
 from spcoae_torch.engine.observation_log import ObservationLog, encode_observations
 from spcoae_torch.engine.particles import History, ParticleState
 from spcoae_torch.engine.rejuvenation import Rejuvenation, rejuvenate, window_sites
@@ -108,6 +108,43 @@ def test_weights_and_evidence_unchanged_and_statistics_follow_the_histories():
     # the vocabulary grew over the run: early bags are shorter than the counts
     assert pf.observation_log.at(0)["words"].shape[-1] < pf.model.component("words").vocabulary_size
     assert_state_matches_histories(pf.model, pf.observation_log, moved)
+
+
+def per_particle(model, state, log, generator, *, sweeps, window):
+    """The move written plainly: :func:`gibbs_site` on every particle at every site."""
+    sites = torch.tensor(window_sites(state.num_observations, window, generator))
+    concepts, positions = state.concepts.clone(), state.positions.clone()
+    n_ci, stats = state.n_ci, state.stats
+    for _ in range(sweeps):
+        for m in sites[torch.randperm(len(sites), generator=generator)].tolist():
+            x = log.at(m)
+            n_ci, stats, c, i, _ = gibbs_site(
+                model, n_ci, stats, x, concepts[:, m], positions[:, m], generator
+            )
+            concepts[:, m], positions[:, m] = c, i
+    return n_ci, stats, concepts, positions
+
+
+@pytest.mark.parametrize("window", [3, 12])
+def test_the_move_on_distinct_histories_is_the_move_on_every_particle(window):
+    # Same generator state, same uniforms: the grouped computation draws what the plain one
+    # draws, particle by particle.
+    pf = run(ParticleFilter(paper_model(), 300, seed=4, rejuvenate=1, rejuvenate_every=100), DATA)
+    g1 = torch.Generator().manual_seed(9)
+    g2 = torch.Generator().manual_seed(9)
+    grouped = rejuvenate(pf.model, pf.state, pf.observation_log, g1, sweeps=2, window=window)
+    n_ci, stats, concepts, positions = per_particle(
+        pf.model, pf.state, pf.observation_log, g2, sweeps=2, window=window
+    )
+    assert torch.equal(grouped.concepts, concepts) and torch.equal(grouped.positions, positions)
+    assert (concepts != pf.state.concepts).any()
+    assert torch.equal(grouped.n_ci, n_ci)
+    for name in stats:
+        for key in stats[name]:
+            torch.testing.assert_close(
+                grouped.stats[name][key], stats[name][key], rtol=0, atol=1e-9
+            )
+    assert torch.equal(g1.get_state(), g2.get_state())
 
 
 def test_copies_of_a_particle_get_their_own_histories():

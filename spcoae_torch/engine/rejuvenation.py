@@ -11,10 +11,11 @@ target p(C_1:n, i_1:n | X_1:n) given the particle's other assignments:
     (``model.remove``), the terms of Eq. (qn),
 
 the batch posterior's move (:func:`spcoae_torch.engine.gibbs.gibbs_site`), for all particles
-at once. A Gibbs kernel leaves the target invariant, so a particle system properly weighted
-for it stays so after the move: the weights and the running log evidence are unchanged (also
-when the ESS rule skipped the resampling and the weights are not uniform), and the evidence
-estimate stays unbiased (Gilks & Berzuini 2001, §3).
+at once (computed once per distinct history, see :func:`rejuvenate`). A Gibbs kernel leaves
+the target invariant, so a particle system properly weighted for it stays so after the move:
+the weights and the running log evidence are unchanged (also when the ESS rule skipped the
+resampling and the weights are not uniform), and the evidence estimate stays unbiased (Gilks
+& Berzuini 2001, §3).
 
 **The window** (``window = W`` sites per sweep): the last ⌈W/2⌉ observations and ⌊W/2⌋ drawn
 uniformly, without replacement, from the older ones, a fresh draw at each rejuvenation; each
@@ -47,14 +48,18 @@ the words known now.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import torch
+from torch import Tensor
 
-from spcoae_torch.engine.gibbs import gibbs_site
+from spcoae_torch.engine.gibbs import where_rows
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.observation_log import ObservationLog
 from spcoae_torch.engine.particles import History, ParticleState
+from spcoae_torch.models.base import Stats, unique_rows
+from spcoae_torch.rng import categorical_cdf, shifted_exp
 
 #: The defaults of ``--rejuvenate-window`` and ``--rejuvenate-every`` (benchmarks/rejuvenation.py).
 DEFAULT_WINDOW = 10
@@ -119,6 +124,16 @@ def rejuvenate(
 
     Returns the moved state: counts ``n_ci [R, L, K]``, statistics and histories changed, the
     log weights ``[R]`` and the log evidence unchanged.
+
+    Computed on the distinct histories only. Right after resampling most particles are copies
+    (path degeneracy: tens of distinct histories among R = 1000), and particles with the same
+    history have the same statistics, hence the same full conditional at a site. So the
+    particles are grouped by history, each group's conditional q̃ [U, L, K] is computed once
+    (``model.remove``, ``model.log_joint``), every particle draws its own cell from its group's
+    row with its own uniform (the same draws as the per-particle :func:`gibbs_site`), and the
+    new groups are the distinct (group, cell) pairs; a group keeps its statistics exactly when
+    it draws its old cell, otherwise it gets ``model.assign`` of the new cell. The groups grow
+    as copies part, at most to R; the R particles' tensors are gathered once at the end.
     """
     if state.history is None:
         raise ValueError("rejuvenation needs every particle's own history (History)")
@@ -128,20 +143,43 @@ def rejuvenate(
     if n == 0 or sweeps == 0:
         return state
     sites = torch.tensor(window_sites(n, window, generator), dtype=torch.long)
-    concepts, positions = state.history.concepts.clone(), state.history.positions.clone()
-    n_ci, stats = state.n_ci, state.stats
+    history = torch.cat([state.history.concepts, state.history.positions], 1)
+    group, first = unique_rows(history.to(torch.float64))  # [R] group, [U] representative
+    concepts, positions = state.history.concepts[first], state.history.positions[first]
+    n_ci, stats = state.n_ci[first], _rows(state.stats, first)
+    cells = model.L * model.K
     for _ in range(sweeps):
         shuffle = torch.randperm(len(sites), generator=generator, device=generator.device)
         for m in sites[shuffle.cpu()].tolist():
-            n_ci, stats, c, i, _ = gibbs_site(
-                model, n_ci, stats, log.at(m), concepts[:, m], positions[:, m], generator
-            )
-            concepts[:, m], positions[:, m] = c, i
+            x = log.at(m)
+            old_c, old_i = concepts[:, m], positions[:, m]
+            out_ci, out_stats = model.remove(n_ci, stats, x, old_c, old_i)
+            logits = model.log_joint(out_ci, out_stats, x).flatten(-2)  # [U, L K]
+            cdf = shifted_exp(logits).cumsum_(-1)
+            choice = categorical_cdf(cdf[group], generator)  # [R]: one uniform per particle
+            pairs, group = torch.unique(group * cells + choice, return_inverse=True)
+            parent, cell = pairs // cells, pairs % cells
+            new_c, new_i = cell // model.K, cell % model.K
+            n_ci, moved = model.assign(out_ci[parent], _rows(out_stats, parent), x, new_c, new_i)
+            before, stats = stats, {}
+            for c in model.components:
+                stats[c.name] = moved[c.name]
+                if c.name in x:  # a group that drew its old cell keeps its exact statistics
+                    same = new_c == old_c[parent] if c.attach == "C" else new_i == old_i[parent]
+                    previous = {key: t[parent] for key, t in before[c.name].items()}
+                    stats[c.name] = where_rows(same, previous, moved[c.name])
+            concepts, positions = concepts[parent].clone(), positions[parent].clone()
+            concepts[:, m], positions[:, m] = new_c, new_i
     return ParticleState(
-        n_ci=n_ci,
-        stats=stats,
+        n_ci=n_ci[group],
+        stats=_rows(stats, group),
         log_weights=state.log_weights,
         log_evidence=state.log_evidence,
         genealogy=state.genealogy,
-        history=History(concepts, positions),
+        history=History(concepts[group], positions[group]),
     )
+
+
+def _rows(stats: Mapping[str, Stats], index: Tensor) -> dict[str, Stats]:
+    """Every component's statistics at rows ``index`` (particles or groups)."""
+    return {name: {key: t[index] for key, t in s.items()} for name, s in stats.items()}
