@@ -238,9 +238,9 @@ class ConceptMap:
     @classmethod
     def from_run(cls, run: str | Path, particle: str = "best") -> ConceptMap:
         """The concept map of the run kept in the folder ``run`` as of its last checkpoint,
-        from its ``particle``\\ s: ``best`` (the particle of largest weight) or ``weighted``
-        (every distinct particle, weighted). Needs torch (the particles); the map it gives
-        does not.
+        from its ``particle``\\ s: ``best`` (the particle whose Θ has the largest posterior
+        mass, the summed weight of its copies) or ``weighted`` (every distinct particle,
+        weighted). Needs torch (the particles); the map it gives does not.
 
         Raises:
             UserError: no run in ``run``, or a run without a checkpoint.
@@ -254,7 +254,8 @@ class ConceptMap:
         return json.loads(json.dumps(self.document))
 
     def save(self, path: str | Path) -> Path:
-        """Write the document as YAML to ``path`` (atomically); returns the path."""
+        """Write the document to ``path`` (atomically): YAML, or JSON for a ``.json`` file;
+        returns the path."""
         return write_document(path, self.document)
 
     # ------------------------------------------------------------------ contents
