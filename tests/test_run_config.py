@@ -192,9 +192,7 @@ def test_experiment_settings_reach_every_run(tmp_path):
         settings=["hyper.gamma=0.5", "filter.resampling=residual"],
     )
     assert len(runs) == 4
-    assert {(r.config.hyper.gamma, r.config.filter.resampling) for r in runs} == {
-        (0.5, "residual")
-    }
+    assert {(r.config.hyper.gamma, r.config.filter.resampling) for r in runs} == {(0.5, "residual")}
     assert [r.config.planner.name for r in runs] == ["ig", "ig", "random", "random"]
     assert runs[0].config.planner.options.num_pseudo == 3  # the experiment's J
     assert [r.config.seed for r in runs] == [0, 1, 0, 1]
