@@ -1,0 +1,154 @@
+"""What ``ParticleFilter`` reports besides the posterior (found by mutation testing,
+docs/testing.md): each step's ``StepResult``, the ESS and resampling decision, ``occupied``,
+``best_particle``, the settings it refuses, and what a checkpoint restores."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.concept_prior import ConceptPrior
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.models.gaussian_position import GaussianPosition
+
+OBSERVATIONS = [
+    {"position": [0.1, 0.2], "words": ["kitchen"]},
+    {"position": [3.0, 2.5], "words": ["bed", "bed"]},
+    {"position": [0.3, -0.1]},  # no words heard
+    {"position": [3.3, 2.2], "words": ["bed"]},
+]
+
+
+def model(L: int = 3, K: int = 4) -> SpatialConceptModel:
+    return SpatialConceptModel(
+        [GaussianPosition(m0=(0.5, 0.5), kappa0=0.2), BagOfWords(0.3)],
+        ConceptPrior(alpha=1.0, gamma=0.5, L=L, K=K),
+    )
+
+
+def numpy_ess(log_weights: np.ndarray) -> float:
+    w = np.exp(log_weights - log_weights.max())
+    w /= w.sum()
+    return float(1.0 / (w**2).sum())
+
+
+@pytest.mark.parametrize("ess_threshold", [None, 0.6])
+def test_step_results_report_the_evidence_increment_ess_and_resampling(ess_threshold):
+    pf = ParticleFilter(model(), 64, seed=2, ess_threshold=ess_threshold)
+    assert pf.just_resampled is True  # a fresh filter counts as just resampled
+    for observation in OBSERVATIONS:
+        before = pf.log_evidence
+        result = pf.update(observation)
+        assert result.log_increment == pytest.approx(pf.log_evidence - before, abs=1e-12)
+        assert result.log_increment < 0  # a density of a 2-D point and words, here below 1
+        # the ESS is taken before resampling: from the weights the step produced
+        if ess_threshold is None:
+            assert result.resampled is True and pf.just_resampled is True
+            np.testing.assert_allclose(pf.weights().numpy(), 1 / 64)
+        else:
+            assert result.resampled is (result.ess < ess_threshold * 64)
+            assert pf.just_resampled is result.resampled
+            if not result.resampled:
+                assert result.ess == pytest.approx(numpy_ess(pf.state.log_weights.numpy()))
+        assert 1.0 <= result.ess <= 64.0 + 1e-9
+        assert isinstance(result.ess, float) and isinstance(result.log_increment, float)
+
+
+def test_the_ess_threshold_is_a_strict_bound():
+    """On the first step every particle has the same weight: ESS = R exactly, which is not
+    below 1 · R, so ``ess_threshold=1`` does not resample there (``<``, not ``<=``)."""
+    pf = ParticleFilter(model(), 32, seed=0, ess_threshold=1.0)
+    result = pf.update(OBSERVATIONS[0])
+    assert result.ess == 32.0
+    assert result.resampled is False and pf.just_resampled is False
+    assert pf.effective_sample_size() == pytest.approx(32.0)
+    # the second step is symmetric too (every particle is a relabelling of the others); by the
+    # third the particles differ, so do their weights: ESS < R, resampled
+    results = [pf.update(observation) for observation in OBSERVATIONS[1:]]
+    assert any(r.ess < 32 for r in results)
+    assert all(r.resampled is (r.ess < 32) for r in results)
+
+
+def test_occupied_best_particle_and_ess_against_numpy():
+    pf = ParticleFilter(model(), 40, seed=5, ess_threshold=1e-9)  # never resampled
+    for observation in OBSERVATIONS:
+        pf.update(observation)
+    n_ci = pf.state.n_ci.numpy()
+    occupied = pf.occupied()
+    np.testing.assert_array_equal(occupied["concepts"].numpy(), (n_ci.sum(2) > 0).sum(1))
+    np.testing.assert_array_equal(occupied["positions"].numpy(), (n_ci.sum(1) > 0).sum(1))
+    concepts, positions = pf.state.concepts.numpy(), pf.state.positions.numpy()
+    for r in range(40):
+        assert occupied["concepts"][r] == len(set(concepts[r]))
+        assert occupied["positions"][r] == len(set(positions[r]))
+    log_w = pf.state.log_weights.numpy()
+    assert pf.best_particle() == int(np.argmax(log_w))
+    assert pf.effective_sample_size() == pytest.approx(numpy_ess(log_w), rel=1e-12)
+    assert pf.effective_sample_size() < 40  # the weights differ
+
+
+def test_only_the_heard_modalities_are_reported_to_their_components():
+    pf = ParticleFilter(model(), 8, seed=0)
+    words = pf.model.component("words")
+    pf.update(OBSERVATIONS[0])
+    pf.update(OBSERVATIONS[2])  # no words
+    pf.update(OBSERVATIONS[1])
+    assert words.lengths == [1, 2]
+
+
+def test_defaults_and_refusals():
+    pf = ParticleFilter(model())
+    assert pf.num_particles == 1000  # the paper's R
+    a, b = ParticleFilter(model(), 16), ParticleFilter(model(), 16, seed=0)
+    for observation in OBSERVATIONS:
+        a.update(observation)
+        b.update(observation)
+    assert torch.equal(a.state.concepts, b.state.concepts)  # the default seed is 0
+    assert ParticleFilter(model(), 1).num_particles == 1
+    assert ParticleFilter(model(), 4, ess_threshold=1.0).ess_threshold == 1.0
+    assert ParticleFilter(model(), 4, ess_threshold=0.25).ess_threshold == 0.25
+    for bad in (0, -3, 2.5, "10"):
+        with pytest.raises(ValueError, match="num_particles must be a positive int"):
+            ParticleFilter(model(), bad)
+    for bad in (0.0, -0.5, 1.0001, 2.0):
+        with pytest.raises(ValueError, match=r"ess_threshold must be in \(0, 1\] or None"):
+            ParticleFilter(model(), 4, ess_threshold=bad)
+
+
+def test_the_device_is_the_one_asked_for():
+    pf = ParticleFilter(model(), 4, device="cpu")
+    assert pf.device == torch.device("cpu")
+    assert pf.generator.device == torch.device("cpu")
+    assert pf.state.n_ci.device == torch.device("cpu")
+    assert ParticleFilter(model(), 4).device == torch.device("cpu")
+
+
+def test_every_particle_at_zero_weight_is_an_error_naming_it():
+    """float32 and a point so far away that its density underflows under every slot."""
+    pf = ParticleFilter(model(), 4, dtype=torch.float32)
+    with pytest.raises(FloatingPointError, match="every particle has zero weight"):
+        pf.update({"position": [1e30, -1e30]})
+
+
+def test_a_checkpoint_restores_the_resampling_flag_the_config_and_the_dtype():
+    pf = ParticleFilter(model(), 16, seed=1, ess_threshold=1.0)
+    pf.update(OBSERVATIONS[0])  # not resampled (see above)
+    assert pf.just_resampled is False
+    state = pf.state_dict()
+    assert state["config"]["num_particles"] == 16
+    assert state["config"]["ess_threshold"] == 1.0
+    other = ParticleFilter(model(), 16, seed=9, dtype=torch.float32)
+    other.load_state_dict(state)
+    assert other.just_resampled is False
+    assert other.state.log_weights.dtype == torch.float32
+    assert other.state.n_ci.dtype == torch.float32
+    assert other.state.concepts.dtype == torch.long  # integer tensors keep their dtype
+    again = ParticleFilter(model(), 16, seed=9)
+    again.load_state_dict(ParticleFilter(model(), 16).state_dict())
+    assert again.just_resampled is True
+    assert math.isclose(other.log_evidence, pf.log_evidence, rel_tol=1e-6)
