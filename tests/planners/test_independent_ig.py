@@ -9,6 +9,13 @@ prior and predictives under them, against code that shares nothing with the proj
 
 Two states: (L, K) = (2, 3) never resampled (unequal weights, so every ω, q and u is tested)
 and (3, 2) resampled every step; m0 != 0 and a correlated V0. float64, rtol 1e-9.
+
+The sampling modes too: every sampler (``component``, Algorithm 2's draws through
+``Component.sample``; ``support``, the same law drawn from the finite support, which ``auto``
+uses here; ``pooled``, J per distinct unit, shared) estimates an IG whose expectation given the
+particles is the reference's exact value: over 16 seeds at J = 100 the mean must lie within 5
+standard errors of it (t with 15 degrees of freedom, 90 values: a 5 is seen about once in 70
+such tests; a sampler that drops particles or counts a block twice is off by many more).
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.models.bag_of_words import BagOfWords
 from spcoae_torch.models.gaussian_position import GaussianPosition
 from spcoae_torch.planners import make_planner
+from spcoae_torch.planners.information_gain import SAMPLERS, InformationGain
 
 FORMS = ["paper", "conditional", "bayes"]
 VOCABULARY = ["kitchen", "bedroom", "toilet", "sofa"]
@@ -174,3 +182,65 @@ def test_reference_matches_its_kl_identities(setting):
         ig = {f: information_gain(*args, CANDIDATES[a : a + 1], hyper, f)[0] for f in FORMS}
         assert ig["conditional"] == pytest.approx(conditional, rel=1e-9, abs=1e-12)
         assert ig["bayes"] == pytest.approx(bayes, rel=1e-9, abs=1e-12)
+
+
+SEEDS = range(16)
+J = 100
+
+
+@pytest.mark.parametrize("sampler", ["component", "support", "pooled"])
+@pytest.mark.parametrize("form", ["paper", "conditional", "bayes"])
+def test_sampling_estimates_centre_on_the_independent_exact_value(setting, sampler, form):
+    _, model, pf, e, hyper = setting
+    expected = information_gain(
+        e["weights"], e["concepts"], e["positions"], e["xs"], e["bags"], CANDIDATES, hyper, form
+    )
+    planner = make_planner("ig", form=form, num_pseudo=J, sampler=sampler, normalise=True)
+    estimates = []
+    for seed in SEEDS:
+        result = planner.score(
+            model,
+            pf.state,
+            {"position": torch.as_tensor(CANDIDATES)},
+            weights=pf.weights(),
+            generator=torch.Generator().manual_seed(seed),
+        )
+        estimates.append(utilities_of(result).numpy())
+    estimates = np.array(estimates)
+    mean = estimates.mean(0)
+    se = estimates.std(0, ddof=1) / np.sqrt(len(SEEDS)) + 1e-6
+    z = (mean - expected) / se
+    assert (np.abs(z) < 5).all(), f"{sampler} {form}: {mean} vs {expected}, z {z}"
+    assert (np.abs(mean - expected) < 0.05 + 0.05 * np.abs(expected)).all()
+
+
+def test_options_refuse_a_bad_number_of_pseudo_observations():
+    assert make_planner("ig", num_pseudo=1).num_pseudo == 1
+    for bad in (0, -1, True, 2.0, "3"):
+        with pytest.raises(ValueError, match=r"num_pseudo \(J\) must be an int >= 1"):
+            make_planner("ig", num_pseudo=bad)
+        with pytest.raises(ValueError, match=r"num_pseudo \(J\) must be an int >= 1"):
+            InformationGain(num_pseudo=bad)
+
+
+def test_the_support_sampler_names_the_sample_mode_without_a_support(setting):
+    _, model, pf, _, _ = setting
+    words = model.component("words")
+    length = words.pseudo_length
+    words.pseudo_length = "observed"  # no finite support now
+    try:
+        planner = make_planner("ig", sampler="support")
+        with pytest.raises(ValueError, match="sample mode needs a finite support"):
+            planner.score(
+                model,
+                pf.state,
+                {"position": torch.as_tensor(CANDIDATES)},
+                generator=torch.Generator().manual_seed(0),
+            )
+    finally:
+        words.pseudo_length = length
+
+
+def test_samplers_are_named_by_their_class():
+    for sampler in SAMPLERS.values():
+        assert repr(sampler()) == f"{sampler.__name__}()"
