@@ -24,6 +24,7 @@ from typing import Any
 
 from spcoae_torch.errors import UserError
 from spcoae_torch.experiments.aggregate import aggregate
+from spcoae_torch.experiments.backends import check_backend
 from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density, Home, resolve_homes
 from spcoae_torch.experiments.methods import PAPER_METHODS, Method, parse_methods
 from spcoae_torch.experiments.results import load_results
@@ -82,8 +83,11 @@ def run_exp1(
     pseudo: int = 10,
     steps: int | None = None,
     device: str = "cpu",
-    workers: int = 1,
+    workers: int | None = None,
     threads: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+    gpus_per_run: float = 0.0,
     progress: bool = True,
     aggregate_only: bool = False,
     pictures: bool = True,
@@ -95,7 +99,10 @@ def run_exp1(
     ``homes`` is an ``--homes`` value (:func:`~spcoae_torch.experiments.homes.resolve_homes`)
     or homes;
     ``methods`` method specs or :class:`Method` s. ``aggregate_only`` writes the outputs from
-    the runs already finished without running anything.
+    the runs already finished without running anything. ``backend`` (``local`` or ``ray``),
+    ``workers``, ``threads``, ``address`` and ``gpus_per_run`` say where the runs execute
+    (:func:`~spcoae_torch.experiments.runner.run_all`); runs that failed twice are listed in
+    ``out/failures.csv`` and raise :class:`~spcoae_torch.experiments.runner.SweepFailed`.
     """
     out = Path(out)
     home_list = resolve_homes(homes) if isinstance(homes, str | Path) else list(homes)
@@ -113,6 +120,8 @@ def run_exp1(
         settings=settings,
         density=density,
     )
+    if not aggregate_only:
+        check_backend(backend, address, gpus_per_run)  # e.g. Ray not installed: say how
     for run in runs:
         status(run)  # a folder holding other settings is refused before anything is written
     out.mkdir(parents=True, exist_ok=True)
@@ -132,7 +141,16 @@ def run_exp1(
     (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
     _check_homes(home_list, mode, density)
     if not aggregate_only:
-        run_all(runs, workers=workers, threads=threads, progress=progress)
+        run_all(
+            runs,
+            workers=workers,
+            threads=threads,
+            progress=progress,
+            backend=backend,
+            address=address,
+            gpus_per_run=gpus_per_run,
+            failures=out / "failures.csv",
+        )
     results = load_results(runs)
     if not results:
         raise UserError(f"{out}: no finished run to aggregate")

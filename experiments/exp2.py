@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import csv
 import functools
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -122,6 +122,11 @@ def run_experiment2(
     tensorboard: bool = True,
     settings: Sequence[str] = (),
     density: Density = PAPERS_DENSITY,
+    backend: str = "local",
+    address: str | None = None,
+    threads: int | None = None,
+    gpus_per_run: float = 0.0,
+    tick: Callable[[], None] | None = None,
 ) -> dict[str, Any]:
     """Run Experiment II into ``out`` and write its figures; returns ``experiment2.json``.
 
@@ -131,7 +136,46 @@ def run_experiment2(
     ``"new"`` draws a new sentence at every visit. The run is not resumable
     here (the per-step figures need every step in one process); use ``spcoae explore
     --resume`` on the folder to continue the exploration itself.
+
+    ``backend="ray"`` runs all of it as one Ray task (``num_cpus=threads`` or 1,
+    ``num_gpus=gpus_per_run``; on the cluster at ``address``, else on a private local
+    instance) that writes ``out`` itself (a path the task's node can write), with the progress
+    bar here; it is not retried (a second try would overwrite the first). ``tick()`` is called
+    after every step.
     """
+    if backend != "local":
+        from spcoae_torch.experiments.backends import absolute, run_one
+
+        here = dict(
+            out=absolute(out),  # the task's current folder may be another
+            home=home,
+            mode=mode,
+            sentences=None if sentences is None else absolute(sentences),
+            steps=steps,
+            planner=planner,
+            ig_form=ig_form,
+            particles=particles,
+            pseudo=pseudo,
+            seed=seed,
+            snapshots=tuple(snapshots),
+            stop_below=stop_below,
+            patience=patience,
+            revisit=revisit,
+            overwrite=overwrite,
+            tensorboard=tensorboard,
+            settings=tuple(settings),
+            density=density,
+        )
+        return run_one(
+            backend,
+            functools.partial(run_experiment2, **here, progress=False),
+            steps=steps,
+            progress=progress,
+            desc=f"Experiment II ({backend})",
+            threads=threads or 1,
+            address=address,
+            gpus_per_run=gpus_per_run,
+        )
     corpus = load_sentences(sentences)
     teacher = functools.partial(SentenceTeacher, sentences=corpus, seed=seed, revisit=revisit)
     views: dict[int, LearnedView] = {}
@@ -147,6 +191,8 @@ def run_experiment2(
             paths[step.number] = np.asarray(explorer.state.path)
         if not seen:
             seen.append(explorer)
+        if tick is not None:
+            tick()
 
     config = configure(
         env=home,

@@ -39,6 +39,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from spcoae_torch.errors import UserError  # noqa: E402
+from spcoae_torch.experiments.backends import check_backend  # noqa: E402
 from spcoae_torch.experiments.curves import band, by_step, colours, curve_columns, curve_rows  # noqa: E402
 from spcoae_torch.experiments.homes import (  # noqa: E402
     PAPERS_DENSITY,
@@ -267,8 +268,11 @@ def run_prelim(
     mode: str = "grid",
     steps: int | None = None,
     device: str = "cpu",
-    workers: int = 1,
+    workers: int | None = None,
     threads: int = 1,
+    backend: str = "local",
+    address: str | None = None,
+    gpus_per_run: float = 0.0,
     progress: bool = True,
     aggregate_only: bool = False,
     pictures: bool = True,
@@ -279,7 +283,8 @@ def run_prelim(
 
     ``home`` is one environment spec (``3LDK_05``, a SIGVerse home folder, ``default:11``);
     ``method`` a method spec (:mod:`spcoae_torch.experiments.methods`) whose R and J the
-    patterns set.
+    patterns set. ``backend``, ``workers``, ``threads``, ``address`` and ``gpus_per_run`` as
+    for :func:`~spcoae_torch.experiments.exp1.run_exp1`.
     """
     homes = [Home(safe_name(str(home)), str(home))]  # one environment spec, as --env takes
     letters = parse_patterns(patterns)
@@ -296,6 +301,8 @@ def run_prelim(
         density=density,
     )
     out = Path(out)
+    if not aggregate_only:
+        check_backend(backend, address, gpus_per_run)  # e.g. Ray not installed: say how
     for run in runs:
         status(run)  # a folder holding other settings is refused before anything is written
     out.mkdir(parents=True, exist_ok=True)
@@ -313,7 +320,16 @@ def run_prelim(
     }
     (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
     if not aggregate_only:
-        run_all(runs, workers=workers, threads=threads, progress=progress)
+        run_all(
+            runs,
+            workers=workers,
+            threads=threads,
+            progress=progress,
+            backend=backend,
+            address=address,
+            gpus_per_run=gpus_per_run,
+            failures=out / "failures.csv",
+        )
     results = load_results(runs)
     if not results:
         raise UserError(f"{out}: no finished run to aggregate")

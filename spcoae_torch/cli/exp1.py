@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spcoae_torch.cli.options import add_run_settings, apply_data_root, density_of
+from spcoae_torch.cli.options import (
+    INTERRUPTED,
+    add_backend,
+    add_run_settings,
+    apply_data_root,
+    backend_of,
+    density_of,
+)
 from spcoae_torch.envs import MODES
 from spcoae_torch.errors import UserError
 
@@ -19,7 +26,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "J=10, eta=0.005, every candidate once). Writes runs/<home>/<method>/trial<k>/, "
         "table.csv/.md (the paper's Table 1), table_by_home.csv, curves.csv and curves/*.png, "
         "efficiency.png and stats.csv (NMS, LSR; Welch's t-test, Bonferroni), and "
-        "pictures/<home>.png. Rerunning resumes: finished runs are not run again.",
+        "pictures/<home>.png. Rerunning resumes: finished runs are not run again. Runs execute "
+        "in local processes or, with --backend ray, as Ray tasks (on a cluster with --address); "
+        "a failed run is tried once more, then listed in failures.csv (exit status 2).",
     )
     p.add_argument(
         "--homes",
@@ -43,7 +52,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--steps", type=int, default=None, help="cap on steps per run (default: all candidates)"
     )
-    p.add_argument("--workers", type=int, default=1, help="parallel processes (default 1)")
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="runs at once: local processes (default 1); with --backend ray the CPUs of the "
+        "private Ray instance (default: all) or, with --address, a cap (default: none)",
+    )
     p.add_argument("--threads", type=int, default=1, help="torch threads per process (default 1)")
     p.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
     p.add_argument("--out", type=Path, required=True, help="the experiment's folder")
@@ -54,6 +69,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--no-pictures", dest="pictures", action="store_false")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_backend(p)
     add_run_settings(p)
     p.set_defaults(func=run)
 
@@ -70,25 +86,30 @@ def run(args: argparse.Namespace) -> int:
     from spcoae_torch.experiments.exp1 import run_exp1
 
     check_counts(args)
+    backend = backend_of(args)
     apply_data_root(args)
-    rows = run_exp1(
-        args.out,
-        homes=args.homes,
-        methods=args.methods,
-        trials=args.trials,
-        mode=args.mode,
-        particles=args.particles,
-        pseudo=args.pseudo,
-        steps=args.steps,
-        device=args.device,
-        workers=args.workers,
-        threads=args.threads,
-        progress=not args.quiet,
-        aggregate_only=args.aggregate_only,
-        pictures=args.pictures,
-        settings=args.settings,
-        density=density_of(args),
-    )
+    try:
+        rows = run_exp1(
+            args.out,
+            homes=args.homes,
+            methods=args.methods,
+            trials=args.trials,
+            mode=args.mode,
+            particles=args.particles,
+            pseudo=args.pseudo,
+            steps=args.steps,
+            device=args.device,
+            workers=args.workers,
+            threads=args.threads,
+            progress=not args.quiet,
+            aggregate_only=args.aggregate_only,
+            pictures=args.pictures,
+            settings=args.settings,
+            density=density_of(args),
+            **backend,
+        )
+    except KeyboardInterrupt:
+        return INTERRUPTED  # run_all said what finished; the same command resumes
     print((args.out / "table.md").read_text(encoding="utf-8"), end="")
     print(f"{args.out}: {sum(r['runs'] for r in rows)} runs aggregated")
     return 0

@@ -6,10 +6,13 @@ import argparse
 from pathlib import Path
 
 from spcoae_torch.cli.options import (
+    INTERRUPTED,
+    add_backend,
     add_run_settings,
     add_threads,
     apply_data_root,
     apply_threads,
+    backend_of,
     density_of,
 )
 from spcoae_torch.envs import MODES
@@ -23,7 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Experiment II of the paper on the built-in six-area flat (or --home): "
         "each candidate is answered with its own real sentence about the room, revisits are "
         "allowed, Experiment II's hyperparameters. Writes learning.png (steps 5, 20, 25, 80), "
-        "ig.png, pmi.json, experiment2.json and all of explore's outputs.",
+        "ig.png, pmi.json, experiment2.json and all of explore's outputs. With --backend ray the "
+        "whole run is one Ray task (not retried: the run cannot resume).",
     )
     p.add_argument("--home", default="flat6", help="environment spec (default: flat6)")
     p.add_argument("--mode", default="grid", choices=MODES)
@@ -59,6 +63,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true")
     p.add_argument("--quiet", action="store_true")
     p.add_argument("--out", type=Path, required=True)
+    add_backend(p)
     add_run_settings(p)
     p.set_defaults(func=run)
 
@@ -66,25 +71,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     from spcoae_torch.experiments.exp2 import run_experiment2
 
-    apply_threads(args)
+    backend = backend_of(args)
+    apply_threads(args)  # with --backend ray the task sets its own (--threads, default 1)
     apply_data_root(args)
-    result = run_experiment2(
-        args.out,
-        home=args.home,
-        mode=args.mode,
-        sentences=args.sentences,
-        steps=args.steps,
-        planner=args.planner,
-        ig_form=args.ig_form,
-        particles=args.particles,
-        pseudo=args.pseudo,
-        seed=args.seed,
-        stop_below=args.stop_below,
-        overwrite=args.overwrite,
-        progress=not args.quiet,
-        settings=args.settings,
-        density=density_of(args),
-    )
+    try:
+        result = run_experiment2(
+            args.out,
+            home=args.home,
+            mode=args.mode,
+            sentences=args.sentences,
+            steps=args.steps,
+            planner=args.planner,
+            ig_form=args.ig_form,
+            particles=args.particles,
+            pseudo=args.pseudo,
+            seed=args.seed,
+            stop_below=args.stop_below,
+            revisit=args.revisit,
+            overwrite=args.overwrite,
+            progress=not args.quiet,
+            settings=args.settings,
+            density=density_of(args),
+            threads=args.threads,
+            **backend,
+        )
+    except KeyboardInterrupt:
+        return INTERRUPTED
     print(
         f"{args.out}: steps={result['steps']}, ari_C_padded={result['ari_C_padded']:.3f}, "
         f"ari_i_padded={result['ari_i_padded']:.3f}, vocabulary={result['vocabulary']}, "

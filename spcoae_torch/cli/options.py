@@ -29,6 +29,51 @@ def apply_threads(args: argparse.Namespace) -> None:
     torch.set_num_threads(args.threads)
 
 
+def add_backend(parser: argparse.ArgumentParser) -> None:
+    """``--backend local|ray``, ``--address`` and ``--gpus-per-run``: where the runs execute
+    (:mod:`spcoae_torch.experiments.backends`)."""
+    parser.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="where the runs execute: local (this machine's processes, the default) or ray (one "
+        "Ray task per run; needs pip install -e '.[ray]')",
+    )
+    parser.add_argument(
+        "--address",
+        default=None,
+        metavar="ADDR",
+        help="with --backend ray: the Ray cluster to use, auto (the one this machine belongs "
+        "to, or $RAY_ADDRESS), ray://HOST:10001 (Ray Client) or HOST:6379; default: a private "
+        "Ray instance on this machine. --out must then be a path every node can write (a "
+        "shared file system)",
+    )
+    parser.add_argument(
+        "--gpus-per-run",
+        dest="gpus_per_run",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help="with --backend ray: the GPUs each run reserves (a fraction such as 0.25 shares "
+        "one GPU between four runs; use with --device cuda); default 0",
+    )
+
+
+def backend_of(args: argparse.Namespace) -> dict[str, Any]:
+    """The backend keywords of ``run_exp1``/``run_prelim`` from the parsed options, checked
+    (Ray missing, --address without --backend ray, ...) before anything starts."""
+    from spcoae_torch.experiments.backends import check_backend
+
+    if not getattr(args, "aggregate_only", False):  # aggregating alone runs nothing
+        check_backend(args.backend, args.address, args.gpus_per_run)
+    if args.gpus_per_run and getattr(args, "device", "cuda") == "cpu":
+        raise UserError("--gpus-per-run reserves GPUs that --device cpu would not use")
+    return {"backend": args.backend, "address": args.address, "gpus_per_run": args.gpus_per_run}
+
+
+INTERRUPTED = 130  # the exit status of a sweep stopped by Ctrl-C (128 + SIGINT)
+
+
 def add_run_settings(parser: argparse.ArgumentParser) -> None:
     """``--spacing``/``--clearance`` (the candidate lattice), ``--set PATH=VALUE`` (any field
     of every run's configuration) and ``--data-root``."""
