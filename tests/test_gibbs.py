@@ -8,10 +8,15 @@
   probability P(C_n = C_m | X) and P(i_n = i_m | X) (the per-observation marginals up to label
   permutation) and the distribution of the number of concepts and of position distributions
   in use. Measured over 8 seeds at the sizes below, an estimate's standard deviation is at most
-  0.0064 with every move and 0.0094 with the split-merge moves alone; the tolerances, 0.035 and
-  0.05, are more than five standard deviations. Leaving out the empty-slot factor E of the
-  split's acceptance, or E' of the merge's, moves P(i_1 = i_2) of the two-observation problems
-  below by 0.09 (tolerance 0.02, standard deviation 0.004).
+  0.0066 with every move and 0.011 with the split-merge moves alone; the tolerances, 0.035 and
+  0.05, are more than 4.5 standard deviations.
+- Each split-merge kind (concepts, position distributions, places) on its own leaves the exact
+  posterior invariant: 40000 exact draws moved by it still follow it (tolerance 0.0125, five
+  standard deviations), and on two observations P(same slot) is the exact one (0.02).
+  Checked by breaking the ratio on purpose: leaving out the empty-slot factor E of a split or
+  E' of a merge (of any kind), scaling the proposal probability q, or the merged marginal, fails
+  at least one of these tests; leaving the prior out of the allocation (a change of proposal,
+  not of target) passes them, as it should.
 - Chains from the truth and from random labels agree on a problem of 42 observations.
 """
 
@@ -30,6 +35,7 @@ from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.engine.concept_prior import ConceptPrior
 from spcoae_torch.engine.gibbs import (
     GibbsSampler,
+    Samples,
     build_statistics,
     convergence,
     log_joint,
@@ -191,6 +197,64 @@ def test_the_empty_slot_factors_of_the_split_merge_ratio(attach):
     lj = log_joint(model, log, c, i)
     weights = torch.tensor([3.0, 6.0]) * (lj - lj.max()).exp()  # 3 labellings together, 6 apart
     assert together == pytest.approx(float(weights[0] / weights.sum()), abs=0.02)
+
+
+@pytest.mark.parametrize(("L", "K"), [(2, 3), (3, 3)])
+def test_place_moves_with_single_sites_match_enumeration(L, K):
+    # The joint (C, i) split-merge ("Ci") beside single sites, four proposals per sweep.
+    model = build(L, K)
+    log = encode_observations(model, observations())
+    sampler = GibbsSampler(model, log, 32, seed=5, split_merge=4, kinds=("Ci",))
+    samples = sampler.run(200, burn_in=10)
+    assert 0 < samples.accepted["Ci"] < 1
+    for got, expected in zip(sampled_summaries(samples), exact_summaries(L, K), strict=True):
+        np.testing.assert_allclose(got, expected, atol=0.035)
+
+
+def test_the_empty_slot_factors_of_the_place_moves():
+    # Two observations, positions on i and a flag-like word on C, L = K = 3: P(same cell)
+    # depends on the factor E_L E_K of the place split and E'_L E'_K of the merge.
+    model = SpatialConceptModel(
+        [
+            GaussianPosition(kappa0=0.5, V0=[[1.0, 0.0], [0.0, 1.0]], nu0=4.0),
+            BagOfWords(1.0, vocabulary=["a"], predictive="polya"),
+        ],
+        ConceptPrior(alpha=1.0, gamma=1.0, L=3, K=3),
+    )
+    obs = [Observation(position=[0.0, 0.0], words=["a"]), Observation(position=[0.5, 0.0])]
+    log = encode_observations(model, obs)
+    sampler = GibbsSampler(model, log, 256, seed=1, split_merge=4, kinds=("Ci",))
+    samples = sampler.run(150, burn_in=10)
+    together = (samples.concepts[..., 0] == samples.concepts[..., 1]) & (
+        samples.positions[..., 0] == samples.positions[..., 1]
+    )
+    cells = torch.tensor(list(itertools.product(range(3), range(3))))
+    c = torch.stack([cells[:, 0].repeat_interleave(9), cells[:, 0].repeat(9)], 1)
+    i = torch.stack([cells[:, 1].repeat_interleave(9), cells[:, 1].repeat(9)], 1)
+    p = torch.softmax(log_joint(model, log, c, i), 0)
+    same = (c[:, 0] == c[:, 1]) & (i[:, 0] == i[:, 1])
+    assert float(together.double().mean()) == pytest.approx(float(p[same].sum()), abs=0.02)
+
+
+@pytest.mark.parametrize("kind", ["C", "i", "Ci"])
+@pytest.mark.parametrize(("L", "K"), [(2, 3), (3, 3)])
+def test_each_split_merge_kind_leaves_the_exact_posterior_invariant(kind, L, K):
+    # 40000 chains drawn from the enumerated posterior take three proposals of one kind and
+    # nothing else: a wrong factor of that kind's ratio shows here undiluted by other moves.
+    # Standard deviation of a probability at most 0.0025; tolerance 0.0125.
+    model = build(L, K)
+    log = encode_observations(model, observations())
+    assignments, p, _ = exact(L, K)
+    g = torch.Generator().manual_seed(11)
+    index = torch.multinomial(torch.as_tensor(p), 40000, replacement=True, generator=g)
+    concepts = torch.tensor([list(c) for c, _ in assignments])[index]
+    positions = torch.tensor([list(i) for _, i in assignments])[index]
+    sampler = GibbsSampler(model, log, 40000, seed=3, init=(concepts, positions))
+    accepted = sum(int(sampler.split_merge(kind).sum()) for _ in range(3))
+    assert accepted > 2000  # the move does move
+    moved = Samples(sampler.log_joint[None], sampler.concepts[None], sampler.positions[None], {})
+    for got, expected in zip(sampled_summaries(moved), exact_summaries(L, K), strict=True):
+        np.testing.assert_allclose(got, expected, atol=0.0125)
 
 
 def test_the_tracked_log_joint_is_the_recomputed_one_and_runs_are_seeded():

@@ -25,7 +25,9 @@ tensorised over ``B`` independent chains (the chain dimension leads, like the pa
   proposal is Dahl's sequentially-allocated merge-split (SAMS; Dahl 2003, "An improved
   merge-split sampler for conjugate Dirichlet process mixture models"), a one-pass variant of
   Jain & Neal's (2004) restricted Gibbs launch: pick an ordered pair of observations (a, b)
-  uniformly; if they share slot s, propose a split: a stays in s, b moves to an empty slot s'
+  (a uniformly, b half uniformly and half by the similarity of its data to a's,
+  :meth:`GibbsSampler._pair_logits`: a state-independent choice, so it cancels in the ratio);
+  if they share slot s, propose a split: a stays in s, b moves to an empty slot s'
   drawn uniformly among the E empty ones, and the other members of s are allocated one by
   one, in a uniformly random order, to a's or b's group with their conditional probability
   given the ones allocated so far; otherwise propose to merge b's slot into a's. The
@@ -60,7 +62,9 @@ from spcoae_torch.engine.observation_log import ObservationLog
 from spcoae_torch.models.base import Stats
 from spcoae_torch.rng import categorical
 
-Kind = Literal["C", "i"]
+Kind = Literal["C", "i", "Ci"]
+#: The split-merge kinds a sweep cycles through (:meth:`GibbsSampler.split_merge`).
+KINDS: tuple[Kind, ...] = ("C", "i", "Ci")
 
 
 def where_rows(mask: Tensor, new: Stats, old: Stats) -> Stats:
@@ -212,9 +216,11 @@ class GibbsSampler:
         num_chains: B.
         seed: seeds the sampler's own generator.
         split_merge: split-merge proposals per sweep (each of C and of i, alternately);
-            default ``max(2, N // 5)``.
+            default ``max(2, N // 20)``: a proposal walks the members of one or two slots
+            (about 2N / (slots in use) of them), so this costs about what the Gibbs scan does.
         single_site: whether a sweep starts with a Gibbs scan (``False``: split-merge moves
             only, which are irreducible by themselves; the tests check them alone).
+        kinds: the split-merge kinds a sweep cycles through (default :data:`KINDS`).
         init: the starting assignments ``(concepts, positions)``, each ``[B, N]`` or ``[N]``
             (every chain), or ``None``: uniformly random labels per chain.
     """
@@ -228,6 +234,7 @@ class GibbsSampler:
         seed: int = 0,
         split_merge: int | None = None,
         single_site: bool = True,
+        kinds: Sequence[Kind] = KINDS,
         init: tuple[Tensor, Tensor] | None = None,
     ) -> None:
         if len(log) < 1:
@@ -243,10 +250,15 @@ class GibbsSampler:
         first = next(iter(values.values()))
         self.device, self.dtype = first.device, _dtype_of(log)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
-        self.split_merge_per_sweep = max(2, self.N // 5) if split_merge is None else split_merge
+        self.split_merge_per_sweep = max(2, self.N // 20) if split_merge is None else split_merge
         self.single_site = single_site
-        self.proposed = {"C": 0, "i": 0}
-        self.accepted = {"C": 0, "i": 0}
+        unknown = sorted(set(kinds) - set(KINDS))
+        if unknown or not kinds:
+            raise ValueError(f"kinds must be some of {KINDS}, got {tuple(kinds)}")
+        self.kinds = tuple(kinds)
+        self._next_kind = 0
+        self.proposed = {"C": 0, "i": 0, "Ci": 0}
+        self.accepted = {"C": 0, "i": 0, "Ci": 0}
         if init is None:
             concepts = torch.randint(
                 model.L, (self.B, self.N), generator=self.generator, device=self.device
@@ -261,7 +273,34 @@ class GibbsSampler:
             )
             if int(concepts.max()) >= model.L or int(positions.max()) >= model.K:
                 raise ValueError(f"initial labels must be < L = {model.L} and < K = {model.K}")
+        self.pair_logits = {kind: self._pair_logits(kind) for kind in ("C", "i")}
         self.set_state(concepts, positions)
+
+    def _pair_logits(self, kind: Kind) -> Tensor:
+        """``log P(b | a) [N, N]`` of the split-merge pairs on the slots of ``kind``.
+
+        Half uniform over ``b != a``, half in proportion to the predictive of b's values in a
+        slot holding a alone, p(x_b | x_a), for the components on ``kind`` (near positions for
+        the i moves, the same words for the C moves): a merge needs a and b in the two slots to
+        merge, and with about ten slots in use a uniform pair hits two given ones once in a
+        hundred proposals. The probabilities depend on the data only, so they are the same in
+        the state before and after a move and cancel in the Metropolis-Hastings ratio.
+        """
+        N, dev, dtype = self.N, self.device, self.dtype
+        similarity = torch.zeros(N, N, device=dev, dtype=dtype)  # [a, b]
+        for c in self.model.components:
+            if c.attach != kind or c.name not in self.values:
+                continue
+            x, present = self.values[c.name], self.present[c.name]
+            alone = c.init_stats(N, 1, device=dev, dtype=dtype)
+            zero = torch.zeros(N, dtype=torch.long, device=dev)
+            alone = where_rows(present, c.update(alone, x, zero), alone)  # one slot per a
+            lp = c.log_predictive(alone, x.unsqueeze(1))[..., 0]  # [b, a]
+            similarity = similarity + torch.where(present.unsqueeze(-1), lp, 0.0).T
+        eye = torch.eye(N, dtype=torch.bool, device=dev)
+        near = torch.softmax(similarity.masked_fill(eye, -torch.inf), -1)
+        uniform = (~eye).to(dtype) / max(N - 1, 1)
+        return torch.log(0.5 * uniform + 0.5 * near).masked_fill(eye, -torch.inf)
 
     def set_state(self, concepts: Tensor, positions: Tensor) -> None:
         """Start (again) from ``concepts, positions [B, N]``."""
@@ -289,54 +328,101 @@ class GibbsSampler:
             self.log_joint = self.log_joint + delta
 
     def split_merge(self, kind: Kind) -> Tensor:
-        """One sequentially-allocated split-merge proposal per chain on the slots of ``kind``
-        (``"C"``: concepts, with the components on C; ``"i"``: position distributions, with the
-        components on i), accepted by Metropolis-Hastings. Returns ``accepted [B]`` bool.
+        """One sequentially-allocated split-merge proposal per chain, accepted by
+        Metropolis-Hastings; ``kind`` says which slots it splits or merges:
+
+        - ``"C"``: concepts (the components on C move; i stays);
+        - ``"i"``: position distributions (the components on i move; C stays);
+        - ``"Ci"``: places, i.e. *exclusive* cells (l, k), a concept whose every observation
+          is in position distribution k and a position distribution holding only concept l's:
+          a split makes a new concept and a new position distribution at once, a merge joins
+          two exclusive cells into a's. Splitting such a cell one index at a time goes
+          through a state far below both ends (two words in one concept with two Gaussians,
+          or two concepts sharing one Gaussian), which is where chains started at random
+          stay. Only exclusive cells take part, so the reverse of every move is a move of
+          the same kind and every scratch slot starts empty.
+
+        Returns ``accepted [B]`` bool.
         """
         model, B, N, dev, g = self.model, self.B, self.N, self.device, self.generator
         if N < 2:
             return torch.zeros(B, dtype=torch.bool, device=dev)
+        L, K, dtype = model.L, model.K, self.dtype
         rows = torch.arange(B, device=dev)
-        z = self.concepts if kind == "C" else self.positions  # [B, N]
-        other = self.positions if kind == "C" else self.concepts
-        comps = [c for c in model.components if c.attach == kind and c.name in self.values]
+        if kind == "Ci":
+            comps = [c for c in model.components if c.name in self.values]
+            z = self.concepts * K + self.positions  # the cell of every observation
+            other = torch.zeros_like(z)
+            S_other = 1
+        else:
+            comps = [c for c in model.components if c.attach == kind and c.name in self.values]
+            z = self.concepts if kind == "C" else self.positions
+            other = self.positions if kind == "C" else self.concepts
+            S_other = K if kind == "C" else L
 
         a = torch.randint(N, (B,), generator=g, device=dev)
-        b = torch.randint(N - 1, (B,), generator=g, device=dev)
-        b = b + (b >= a).long()
+        b = categorical(self.pair_logits["C" if kind == "Ci" else kind][a], g)  # data only
         za, zb = z[rows, a], z[rows, b]
         split = za == zb
-        occupancy = self.n_ci.sum(-1) if kind == "C" else self.n_ci.sum(-2)  # [B, S]
-        empty = occupancy == 0
-        num_empty = empty.sum(-1)  # [B]
-        pick = (torch.rand(B, generator=g, device=dev, dtype=self.dtype) * num_empty).long()
-        rank = empty.long().cumsum(-1) - 1  # rank of each empty slot among the empties
-        fresh = ((rank == pick.unsqueeze(-1)) & empty).long().argmax(-1)  # [B]
-        possible = ~split | (num_empty > 0)
-        target = torch.where(split, fresh, zb)  # b's group's label
+        t_l, t_k = self.n_ci.sum(-1), self.n_ci.sum(-2)  # [B, L], [B, K]
+        empty_l, empty_k = t_l == 0, t_k == 0
+
+        def fresh(empty: Tensor) -> tuple[Tensor, Tensor]:
+            """A slot drawn uniformly among the empty ones ``[B]``, and how many there are."""
+            count = empty.sum(-1)
+            pick = (torch.rand(B, generator=g, device=dev, dtype=dtype) * count).long()
+            rank = empty.long().cumsum(-1) - 1
+            return ((rank == pick.unsqueeze(-1)) & empty).long().argmax(-1), count
+
+        if kind == "Ci":
+            new_l, num_l = fresh(empty_l)
+            new_k, num_k = fresh(empty_k)
+            cell = self.n_ci.flatten(1)  # [B, L K]
+
+            def exclusive(ids: Tensor) -> Tensor:
+                l, k = ids // K, ids % K
+                n = cell[rows, ids]
+                return (n == t_l[rows, l]) & (n == t_k[rows, k])
+
+            ca, ia, cb, ib = za // K, za % K, zb // K, zb % K
+            possible = torch.where(
+                split,
+                exclusive(za) & (num_l > 0) & (num_k > 0),
+                exclusive(za) & exclusive(zb) & (ca != cb) & (ia != ib),
+            )
+            target = torch.where(split, new_l * K + new_k, zb)
+            log_e = torch.log((num_l * num_k).to(dtype).clamp(min=1))
+            log_e_merged = torch.log(((num_l + 1) * (num_k + 1)).to(dtype))
+        else:
+            occupancy = t_l if kind == "C" else t_k
+            new_slot, num_empty = fresh(occupancy == 0)
+            possible = ~split | (num_empty > 0)
+            target = torch.where(split, new_slot, zb)  # b's group's label
+            log_e = torch.log(num_empty.to(dtype).clamp(min=1))
+            log_e_merged = torch.log((num_empty + 1).to(dtype))
 
         member = (z == za.unsqueeze(-1)) | (~split.unsqueeze(-1) & (z == zb.unsqueeze(-1)))
+        member &= possible.unsqueeze(-1)
         member[rows, a] = False
         member[rows, b] = False
-        keys = torch.rand(B, N, generator=g, device=dev, dtype=self.dtype)
+        keys = torch.rand(B, N, generator=g, device=dev, dtype=dtype)
         keys = torch.where(member, keys, torch.full_like(keys, 2.0))
         order = keys.argsort(-1)
         count = member.sum(-1)
         width = int(count.max())
 
         # scratch statistics per chain: slot 0 = a's group, 1 = b's group, 2 = the merged one
-        scratch = {c.name: c.init_stats(B, 3, device=dev, dtype=self.dtype) for c in comps}
-        marginal = torch.zeros(B, 3, device=dev, dtype=self.dtype)
-        # allocation counts: per group, the labels of the other index, [B, 2, S_other]
-        S_other = model.K if kind == "C" else model.L
-        alloc = torch.zeros(B, 2, S_other, device=dev, dtype=self.dtype)
-        log_q = torch.zeros(B, device=dev, dtype=self.dtype)
+        scratch = {c.name: c.init_stats(B, 3, device=dev, dtype=dtype) for c in comps}
+        marginal = torch.zeros(B, 3, device=dev, dtype=dtype)
+        # allocation counts per group and label of the other index: [B, 2, S_other]
+        alloc = torch.zeros(B, 2, S_other, device=dev, dtype=dtype)
+        log_q = torch.zeros(B, device=dev, dtype=dtype)
         groups = torch.zeros(B, N, dtype=torch.long, device=dev)  # 0: a's group, 1: b's
 
         def predict(n: Tensor, valid: Tensor) -> Tensor:
             """Log predictive ``[B, 3]`` of observation ``n [B]`` under the three groups
             (0 where not ``valid`` or the modality is absent)."""
-            lp = torch.zeros(B, 3, device=dev, dtype=self.dtype)
+            lp = torch.zeros(B, 3, device=dev, dtype=dtype)
             for c in comps:
                 ok = valid & self.present[c.name][n]
                 pred = c.log_predictive(scratch[c.name], self.values[c.name][n])
@@ -352,10 +438,11 @@ class GibbsSampler:
                 ok = valid & self.present[c.name][n]
                 s = scratch[c.name]
                 scratch[c.name] = where_rows(ok, c.update(c.update(s, x, group), x, merged), s)
-            cell = torch.nn.functional.one_hot(group * S_other + other[rows, n], 2 * S_other)
-            alloc = alloc + (cell.to(self.dtype) * valid.unsqueeze(-1)).view(B, 2, S_other)
+            index = group * S_other + other[rows, n]
+            onehot = torch.nn.functional.one_hot(index, 2 * S_other).to(dtype)
+            alloc = alloc + (onehot * valid.unsqueeze(-1)).view(B, 2, S_other)
 
-        everyone = torch.ones(B, dtype=torch.bool, device=dev)
+        everyone = possible
         lp = predict(a, everyone)
         marginal = marginal + lp * lp.new_tensor([1.0, 0.0, 1.0])
         insert(a, torch.zeros_like(a), everyone)
@@ -363,23 +450,23 @@ class GibbsSampler:
         marginal = marginal + lp * lp.new_tensor([0.0, 1.0, 1.0])
         insert(b, torch.ones_like(b), everyone)
         groups[rows, b] = 1
-        a_over_L, g_over_K = model.prior.alpha / model.L, model.prior.gamma / model.K
+        a_over_L, g_over_K = model.prior.alpha / L, model.prior.gamma / K
         for j in range(width):
             n = order[:, j]
             valid = j < count
             lp = predict(n, valid)
-            cell = alloc[rows, :, other[rows, n]]  # [B, 2]: allocated, same other label
+            same = alloc[rows, :, other[rows, n]]  # [B, 2]: allocated, same other label
+            T = alloc.sum(-1)
             if kind == "i":  # (t_{C_n, k} + γ/K); the denominators are equal
-                prior = torch.log(cell + g_over_K)
-            else:  # (T_g + α/L) (t_{g, i_n} + γ/K) / (T_g + γ)
-                T = alloc.sum(-1)
+                prior = torch.log(same + g_over_K)
+            else:  # (T_g + α/L) (t_{g, i_n} + γ/K) / (T_g + γ); for "Ci" t_{g, i_n} = T_g
                 prior = (
                     torch.log(T + a_over_L)
-                    + torch.log(cell + g_over_K)
+                    + torch.log(same + g_over_K)
                     - torch.log(T + model.prior.gamma)
                 )
             log_p = torch.log_softmax(prior + lp[:, :2], -1)
-            u = torch.rand(B, generator=g, device=dev, dtype=self.dtype)
+            u = torch.rand(B, generator=g, device=dev, dtype=dtype)
             drawn = (u >= log_p[:, 0].exp()).long()
             actual = (z[rows, n] == target).long()
             group = torch.where(split, drawn, actual)
@@ -401,38 +488,44 @@ class GibbsSampler:
             za.unsqueeze(-1).expand(B, N),
         )
         z_new = torch.where(involved, new_label, z)
-        if kind == "C":
-            n_ci_new = self._counts(z_new, self.positions)
+        if kind == "Ci":
+            c_new, i_new = z_new // K, z_new % K
+        elif kind == "C":
+            c_new, i_new = z_new, self.positions
         else:
-            n_ci_new = self._counts(self.concepts, z_new)
+            c_new, i_new = self.concepts, z_new
+        n_ci_new = self._counts(c_new, i_new)
         d_prior = model.prior.log_marginal(n_ci_new) - model.prior.log_marginal(self.n_ci)
         d_split = marginal[:, 0] + marginal[:, 1] - marginal[:, 2]  # split minus merged
         d_joint = d_prior + torch.where(split, d_split, -d_split)
-        log_e = torch.log(num_empty.to(self.dtype).clamp(min=1))
-        log_e_merged = torch.log((num_empty + 1).to(self.dtype))
         log_ratio = torch.where(split, d_joint + log_e - log_q, d_joint - log_e_merged + log_q)
-        u = torch.rand(B, generator=g, device=dev, dtype=self.dtype)
+        u = torch.rand(B, generator=g, device=dev, dtype=dtype)
         accept = possible & (torch.log(u) < log_ratio)
 
         self.proposed[kind] += B
         self.accepted[kind] += int(accept.sum())
         if not bool(accept.any()):
             return accept
-        z.copy_(torch.where(accept.unsqueeze(-1), z_new, z))
+        self.concepts = torch.where(accept.unsqueeze(-1), c_new, self.concepts)
+        self.positions = torch.where(accept.unsqueeze(-1), i_new, self.positions)
         self.n_ci = torch.where(accept[:, None, None], n_ci_new, self.n_ci)
         self.log_joint = self.log_joint + torch.where(accept, d_joint, 0.0)
         do_split, do_merge = accept & split, accept & ~split
         for c in comps:
+            if kind == "Ci":  # the slot labels of this component's index
+                sa, sb, st = (t // K if c.attach == "C" else t % K for t in (za, zb, target))
+            else:
+                sa, sb, st = za, zb, target
             stats = {key: t.clone() for key, t in self.stats[c.name].items()}
             s = scratch[c.name]
-            empty_stats = c.init_stats(B, 1, device=dev, dtype=self.dtype)
+            empty_stats = c.init_stats(B, 1, device=dev, dtype=dtype)
             for key, t in stats.items():
                 r = rows[do_split]
-                t[r, za[r]] = s[key][r, 0]
-                t[r, target[r]] = s[key][r, 1]
+                t[r, sa[r]] = s[key][r, 0]
+                t[r, st[r]] = s[key][r, 1]
                 r = rows[do_merge]
-                t[r, za[r]] = s[key][r, 2]
-                t[r, zb[r]] = empty_stats[key][r, 0]
+                t[r, sa[r]] = s[key][r, 2]
+                t[r, sb[r]] = empty_stats[key][r, 0]
             self.stats[c.name] = stats
         return accept
 
@@ -444,11 +537,12 @@ class GibbsSampler:
 
     def sweep(self) -> None:
         """One Gibbs sweep, then :attr:`split_merge_per_sweep` split-merge proposals per chain,
-        alternating between the concepts and the position distributions."""
+        cycling through the kinds (concepts, position distributions, places)."""
         if self.single_site:
             self.gibbs_sweep()
-        for t in range(self.split_merge_per_sweep):
-            self.split_merge("C" if t % 2 == 0 else "i")
+        for _ in range(self.split_merge_per_sweep):
+            self.split_merge(self.kinds[self._next_kind % len(self.kinds)])
+            self._next_kind += 1
 
     def run(self, sweeps: int, *, burn_in: int | None = None, thin: int = 1) -> Samples:
         """``sweeps`` sweeps; the state after each sweep past ``burn_in`` (default: half)
