@@ -40,7 +40,6 @@ def numpy_ess(log_weights: np.ndarray) -> float:
 @pytest.mark.parametrize("ess_threshold", [None, 0.6])
 def test_step_results_report_the_evidence_increment_ess_and_resampling(ess_threshold):
     pf = ParticleFilter(model(), 64, seed=2, ess_threshold=ess_threshold)
-    assert pf.just_resampled is True  # a fresh filter counts as just resampled
     for observation in OBSERVATIONS:
         before = pf.log_evidence
         result = pf.update(observation)
@@ -48,11 +47,10 @@ def test_step_results_report_the_evidence_increment_ess_and_resampling(ess_thres
         assert result.log_increment < 0  # a density of a 2-D point and words, here below 1
         # the ESS is taken before resampling: from the weights the step produced
         if ess_threshold is None:
-            assert result.resampled is True and pf.just_resampled is True
+            assert result.resampled is True
             np.testing.assert_allclose(pf.weights().numpy(), 1 / 64)
         else:
             assert result.resampled is (result.ess < ess_threshold * 64)
-            assert pf.just_resampled is result.resampled
             if not result.resampled:
                 assert result.ess == pytest.approx(numpy_ess(pf.state.log_weights.numpy()))
         assert 1.0 <= result.ess <= 64.0 + 1e-9
@@ -65,7 +63,7 @@ def test_the_ess_threshold_is_a_strict_bound():
     pf = ParticleFilter(model(), 32, seed=0, ess_threshold=1.0)
     result = pf.update(OBSERVATIONS[0])
     assert result.ess == 32.0
-    assert result.resampled is False and pf.just_resampled is False
+    assert result.resampled is False
     assert pf.effective_sample_size() == pytest.approx(32.0)
     # the second step is symmetric too (every particle is a relabelling of the others); by the
     # third the particles differ, so do their weights: ESS < R, resampled
@@ -135,20 +133,19 @@ def test_every_particle_at_zero_weight_is_an_error_naming_it():
         pf.update({"position": [1e30, -1e30]})
 
 
-def test_a_checkpoint_restores_the_resampling_flag_the_config_and_the_dtype():
+def test_a_checkpoint_restores_the_config_and_the_dtype():
     pf = ParticleFilter(model(), 16, seed=1, ess_threshold=1.0)
-    pf.update(OBSERVATIONS[0])  # not resampled (see above)
-    assert pf.just_resampled is False
+    assert not pf.update(OBSERVATIONS[0]).resampled  # see above: the weights are kept
     state = pf.state_dict()
     assert state["config"]["num_particles"] == 16
     assert state["config"]["ess_threshold"] == 1.0
     other = ParticleFilter(model(), 16, seed=9, dtype=torch.float32)
     other.load_state_dict(state)
-    assert other.just_resampled is False
+    np.testing.assert_allclose(other.weights().numpy(), pf.weights().numpy(), rtol=1e-6)
     assert other.state.log_weights.dtype == torch.float32
     assert other.state.n_ci.dtype == torch.float32
     assert other.state.concepts.dtype == torch.long  # integer tensors keep their dtype
     again = ParticleFilter(model(), 16, seed=9)
     again.load_state_dict(ParticleFilter(model(), 16).state_dict())
-    assert again.just_resampled is True
+    np.testing.assert_allclose(again.weights().numpy(), 1 / 16)
     assert math.isclose(other.log_evidence, pf.log_evidence, rel_tol=1e-6)

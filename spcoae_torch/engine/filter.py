@@ -135,7 +135,6 @@ class ParticleFilter:
                     )
             self.state = replace(self.state, history=History.empty(num_particles, self.device))
             self.observation_log = ObservationLog()
-        self.just_resampled = True
 
     @property
     def num_particles(self) -> int:
@@ -189,7 +188,6 @@ class ParticleFilter:
                 )
                 rejuvenated = True
         self.state = state
-        self.just_resampled = resample
         for c in self.model.components:
             if c.name in encoded:
                 c.observed(encoded[c.name])
@@ -224,7 +222,6 @@ class ParticleFilter:
             "tensors": {k: t.clone() for k, t in self.state.tensors().items()},
             "generator": self.generator.get_state(),
             "model": self.model.state_dict(),
-            "just_resampled": self.just_resampled,
             "config": {
                 "num_particles": self.num_particles,
                 "resampling": self.resampling,
@@ -274,7 +271,6 @@ class ParticleFilter:
         self.model.load_state_dict(state["model"])
         self.state = particle_state
         self.generator.set_state(generator_state)
-        self.just_resampled = bool(state["just_resampled"])
         self.resampling = config["resampling"]
         self._resample = get_resampler(self.resampling)
         self.ess_threshold = config["ess_threshold"]
