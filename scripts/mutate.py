@@ -95,6 +95,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "spcoae_torch/engine/filter.py",
         [
             "tests/test_filter_api.py",
+            "tests/test_rejuvenation.py",
             "tests/test_filter_exact_lk.py",
             "tests/test_posterior_values.py",
             "tests/test_resume.py",

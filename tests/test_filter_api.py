@@ -129,7 +129,9 @@ def test_the_device_is_the_one_asked_for():
 def test_every_particle_at_zero_weight_is_an_error_naming_it():
     """float32 and a point so far away that its density underflows under every slot."""
     pf = ParticleFilter(model(), 4, dtype=torch.float32)
-    with pytest.raises(FloatingPointError, match="every particle has zero weight"):
+    with pytest.raises(
+        FloatingPointError, match="^every particle has zero weight for this observation$"
+    ):
         pf.update({"position": [1e30, -1e30]})
 
 
