@@ -151,3 +151,46 @@ def test_a_checkpoint_restores_the_config_and_the_dtype():
     again.load_state_dict(ParticleFilter(model(), 16).state_dict())
     np.testing.assert_allclose(again.weights().numpy(), 1 / 16)
     assert math.isclose(other.log_evidence, pf.log_evidence, rel_tol=1e-6)
+
+
+# ---------------------------------------------------------------------- rejuvenation's checks
+def test_the_paper_s_filter_never_rejuvenates():
+    pf = ParticleFilter(model(), 8)
+    assert all(pf.update(o).rejuvenated is False for o in OBSERVATIONS)
+
+
+def test_rejuvenation_refuses_a_component_without_a_downdate():
+    from spcoae_torch.models.base import Component
+
+    class Frozen(BagOfWords):
+        remove = Component.remove
+
+    frozen = SpatialConceptModel(
+        [GaussianPosition(), Frozen(0.3)], ConceptPrior(alpha=1.0, gamma=0.5, L=2, K=2)
+    )
+    with pytest.raises(ValueError, match=r"'words' \(Frozen\) has no remove\(\)"):
+        ParticleFilter(frozen, 4, rejuvenate=1)
+
+
+def test_a_rejuvenating_checkpoint_must_hold_its_observations():
+    a = ParticleFilter(model(), 8, rejuvenate=1, rejuvenate_every=1)
+    b = ParticleFilter(model(), 8, rejuvenate=1, rejuvenate_every=1)
+    for observation in OBSERVATIONS:
+        a.update(observation)
+    for observation in OBSERVATIONS[:2]:
+        b.update(observation)
+    mixed = dict(a.state_dict())
+    mixed["observations"] = b.state_dict()["observations"]  # two observations for four
+    with pytest.raises(ValueError, match="^a rejuvenating filter's checkpoint needs its hist"):
+        ParticleFilter(model(), 8, rejuvenate=1).load_state_dict(mixed)
+
+
+def test_a_rejuvenating_checkpoint_restores_in_the_filter_s_dtype():
+    a = ParticleFilter(model(), 8, rejuvenate=1, rejuvenate_every=1)
+    for observation in OBSERVATIONS:
+        a.update(observation)
+    other = ParticleFilter(model(), 8, rejuvenate=1, dtype=torch.float32)
+    other.load_state_dict(a.state_dict())
+    floats = [t for t in other.observation_log.tensors().values() if torch.is_tensor(t)]
+    floats = [t for t in floats if t.is_floating_point()]
+    assert floats and all(t.dtype == torch.float32 for t in floats)
