@@ -53,12 +53,19 @@ def build(L: int, K: int, predictive: str) -> SpatialConceptModel:
 
 
 #: Rejuvenation settings the exact tests run with: none (the paper's filter), two sweeps over
-#: every past observation after each step, and one sweep over a window of 2 (the latest and a
-#: random older one) every second step.
+#: every past observation after each step, one sweep over a window of 2 (the latest and a
+#: random older one) every second step, and that window with three split-merge proposals
+#: (concepts, position distributions, places) after each step.
 REJUVENATION = {
     "paper": {},
     "all-past": {"rejuvenate": 2, "rejuvenate_window": 5, "rejuvenate_every": 1},
     "window-2": {"rejuvenate": 1, "rejuvenate_window": 2, "rejuvenate_every": 2},
+    "split-merge": {
+        "rejuvenate": 1,
+        "rejuvenate_window": 2,
+        "rejuvenate_every": 1,
+        "rejuvenate_split_merge": 3,
+    },
 }
 rejuvenation = pytest.mark.parametrize(
     "rejuvenate", list(REJUVENATION.values()), ids=list(REJUVENATION)

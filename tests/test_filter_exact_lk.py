@@ -96,12 +96,14 @@ def filtered(L: int, K: int, seed: int = 0, **kw) -> tuple[float, np.ndarray, np
             "rejuvenate_window": 2,
             "rejuvenate_every": 2,
         },
+        {"rejuvenate": 0, "rejuvenate_split_merge": 3, "rejuvenate_every": 1},
     ],
     ids=[
         "multinomial-every-step",
         "systematic-below-half",
         "rejuvenated-every-step",
         "systematic-below-half-rejuvenated",
+        "split-merge-every-step",
     ],
 )
 def test_filter_matches_enumeration_with_L_not_K_and_m0_not_zero(L, K, kw):

@@ -33,6 +33,7 @@ DATA = [
     for n in range(12)
 ]
 ON = {"rejuvenate": 2, "rejuvenate_window": 4, "rejuvenate_every": 3}
+WITH_SPLIT_MERGE = {**ON, "rejuvenate_split_merge": 2}
 
 
 def run(pf, data):
@@ -65,11 +66,13 @@ def assert_state_matches_histories(model, log, state, atol=1e-9):
 
 
 # -- the move ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(("sweeps", "split_merge"), [(1, 0), (0, 3), (1, 3)])
 @pytest.mark.parametrize(("L", "K"), [(2, 3), (3, 2)])
-def test_the_move_leaves_the_exact_posterior_invariant(L, K):
-    # Particles drawn from the enumerated posterior, then moved five times over every
-    # observation: every pair's P(same C), P(same i) is still the exact one. R = 20000 draws
-    # give a standard deviation below 0.0036 per probability; the tolerance is 0.02.
+def test_the_move_leaves_the_exact_posterior_invariant(L, K, sweeps, split_merge):
+    # Particles drawn from the enumerated posterior, then moved five times (Gibbs sweeps over
+    # every observation, split-merge proposals, or both): every pair's P(same C), P(same i) is
+    # still the exact one. R = 20000 draws give a standard deviation below 0.0036 per
+    # probability; the tolerance is 0.02.
     model = build(L, K)
     log = encode_observations(model, observations())
     _, same_c, same_i = exact(L, K)
@@ -84,10 +87,19 @@ def test_the_move_leaves_the_exact_posterior_invariant(L, K):
         torch.tensor(-1.5, dtype=torch.float64),
         history=History(concepts, positions),
     )
-    for _ in range(5):
-        state = rejuvenate(model, state, log, g, sweeps=1, window=len(XS))
+    for t in range(5):
+        state = rejuvenate(
+            model,
+            state,
+            log,
+            g,
+            sweeps=sweeps,
+            window=len(XS),
+            split_merge=split_merge,
+            first_kind=t,
+        )
     moved = (state.concepts != concepts) | (state.positions != positions)
-    assert moved.double().mean() > 0.3  # the move does move
+    assert moved.double().mean() > 0.05  # the move does move
     c, i = state.concepts.numpy(), state.positions.numpy()
     np.testing.assert_allclose([(c[:, n] == c[:, m]).mean() for n, m in PAIRS], same_c, atol=0.02)
     np.testing.assert_allclose([(i[:, n] == i[:, m]).mean() for n, m in PAIRS], same_i, atol=0.02)
@@ -201,9 +213,10 @@ def test_rejuvenation_changes_the_stream_only_when_it_runs():
 
 
 # -- resume --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("settings", [ON, WITH_SPLIT_MERGE], ids=["gibbs", "split-merge"])
 @pytest.mark.parametrize("ess_threshold", [None, 0.5])
-def test_resumed_run_equals_uninterrupted_run(ess_threshold):
-    kw = dict(seed=7, ess_threshold=ess_threshold, **ON)
+def test_resumed_run_equals_uninterrupted_run(ess_threshold, settings):
+    kw = dict(seed=7, ess_threshold=ess_threshold, **settings)
     whole = run(ParticleFilter(paper_model(), 200, **kw), DATA)
     first = run(ParticleFilter(paper_model(), 200, **kw), DATA[:5])  # mid-cycle (every 3)
     buffer = io.BytesIO()
@@ -211,7 +224,7 @@ def test_resumed_run_equals_uninterrupted_run(ess_threshold):
     buffer.seek(0)
     resumed = ParticleFilter(paper_model(), 200, seed=999)  # settings come from the checkpoint
     resumed.load_state_dict(torch.load(buffer, weights_only=True))
-    assert resumed.rejuvenation == Rejuvenation(2, 4, 3)
+    assert resumed.rejuvenation == Rejuvenation(2, 4, 3, settings.get("rejuvenate_split_merge", 0))
     run(resumed, DATA[5:])
     for key, tensor in whole.state.tensors().items():
         assert torch.equal(tensor, resumed.state.tensors()[key]), key
@@ -242,7 +255,12 @@ def test_the_window_is_the_latest_half_and_a_draw_of_older_ones():
 
 
 def test_bad_settings_and_a_component_without_remove():
-    for bad in ({"rejuvenate": -1}, {"rejuvenate_window": 0}, {"rejuvenate_every": 0}):
+    for bad in (
+        {"rejuvenate": -1},
+        {"rejuvenate_window": 0},
+        {"rejuvenate_every": 0},
+        {"rejuvenate_split_merge": -1},
+    ):
         with pytest.raises(ValueError, match="rejuvenation"):
             ParticleFilter(paper_model(), 10, **bad)
     from test_third_modality import DoorOpen
@@ -265,11 +283,21 @@ def test_run_configuration_and_flags():
     from spcoae_torch.exploration.session import build_explorer
 
     assert FilterConfig().rejuvenate == 0
-    for bad in ({"rejuvenate": -1}, {"rejuvenate": True}, {"rejuvenate_window": 0}):
+    for bad in (
+        {"rejuvenate": -1},
+        {"rejuvenate": True},
+        {"rejuvenate_window": 0},
+        {"rejuvenate_split_merge": -2},
+    ):
         with pytest.raises(ValueError, match="rejuvenate"):
             FilterConfig(**bad)
     help_text = _help(build_parser(), "explore")
-    for flag in ("--rejuvenate ", "--rejuvenate-window", "--rejuvenate-every"):
+    for flag in (
+        "--rejuvenate ",
+        "--rejuvenate-window",
+        "--rejuvenate-every",
+        "--rejuvenate-split-merge",
+    ):
         assert flag in help_text
     config = RunConfig.from_dict(
         {
@@ -278,12 +306,13 @@ def test_run_configuration_and_flags():
                 "rejuvenate": 2,
                 "rejuvenate_window": 6,
                 "rejuvenate_every": 4,
+                "rejuvenate_split_merge": 1,
             }
         }
     )
     assert RunConfig.from_dict(config.to_dict()) == config
     explorer = build_explorer(config)
-    assert explorer.filter.rejuvenation == Rejuvenation(2, 6, 4)
+    assert explorer.filter.rejuvenation == Rejuvenation(2, 6, 4, 1)
 
 
 def _help(parser, command):

@@ -29,6 +29,7 @@ from spcoae_torch.engine.observation_log import ObservationLog
 from spcoae_torch.engine.particles import History, ParticleState
 from spcoae_torch.engine.rejuvenation import (
     DEFAULT_EVERY,
+    DEFAULT_SPLIT_MERGE,
     DEFAULT_WINDOW,
     Rejuvenation,
     rejuvenate,
@@ -92,7 +93,8 @@ class ParticleFilter:
         device, dtype: where the particles live (float64 on the CPU by default).
         seed: seeds the filter's own ``torch.Generator``.
         rejuvenate: Gibbs sweeps of resample-move rejuvenation after the resampling of every
-            ``rejuvenate_every``-th step, over ``rejuvenate_window`` past observations
+            ``rejuvenate_every``-th step, over ``rejuvenate_window`` past observations, then
+            ``rejuvenate_split_merge`` split-merge proposals over the whole history
             (:mod:`~spcoae_torch.engine.rejuvenation`); 0 (default) is the paper's filter,
             which draws exactly the same random numbers as before rejuvenation existed.
     """
@@ -110,6 +112,7 @@ class ParticleFilter:
         rejuvenate: int = 0,
         rejuvenate_window: int = DEFAULT_WINDOW,
         rejuvenate_every: int = DEFAULT_EVERY,
+        rejuvenate_split_merge: int = DEFAULT_SPLIT_MERGE,
     ) -> None:
         if not isinstance(num_particles, int) or num_particles < 1:
             raise ValueError(f"num_particles must be a positive int, got {num_particles!r}")
@@ -123,7 +126,9 @@ class ParticleFilter:
         self.dtype = dtype
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
-        self.rejuvenation = Rejuvenation(rejuvenate, rejuvenate_window, rejuvenate_every)
+        self.rejuvenation = Rejuvenation(
+            rejuvenate, rejuvenate_window, rejuvenate_every, rejuvenate_split_merge
+        )
         self.state = model.init_state(num_particles, device=self.device, dtype=dtype)
         self.observation_log: ObservationLog | None = None
         if self.rejuvenation.active:
@@ -185,6 +190,8 @@ class ParticleFilter:
                     self.generator,
                     sweeps=self.rejuvenation.sweeps,
                     window=self.rejuvenation.window,
+                    split_merge=self.rejuvenation.split_merge,
+                    first_kind=state.num_observations // self.rejuvenation.every,
                 )
                 rejuvenated = True
         self.state = state
@@ -235,6 +242,7 @@ class ParticleFilter:
             out["config"]["rejuvenate"] = self.rejuvenation.sweeps
             out["config"]["rejuvenate_window"] = self.rejuvenation.window
             out["config"]["rejuvenate_every"] = self.rejuvenation.every
+            out["config"]["rejuvenate_split_merge"] = self.rejuvenation.split_merge
             out["observations"] = self.observation_log.tensors()
         return out
 
@@ -256,6 +264,7 @@ class ParticleFilter:
                 int(config.get("rejuvenate", 0)),
                 int(config.get("rejuvenate_window", DEFAULT_WINDOW)),
                 int(config.get("rejuvenate_every", DEFAULT_EVERY)),
+                int(config.get("rejuvenate_split_merge", DEFAULT_SPLIT_MERGE)),
             )
             log = None
             if rejuvenation.active:

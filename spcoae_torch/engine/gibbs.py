@@ -276,6 +276,37 @@ class GibbsSampler:
         self.pair_logits = {kind: self._pair_logits(kind) for kind in ("C", "i")}
         self.set_state(concepts, positions)
 
+    @classmethod
+    def on_rows(
+        cls,
+        model: SpatialConceptModel,
+        log: ObservationLog,
+        concepts: Tensor,
+        positions: Tensor,
+        n_ci: Tensor,
+        stats: Mapping[str, Stats],
+        generator: torch.Generator,
+    ) -> GibbsSampler:
+        """A sampler over existing rows (the filter's particles or their distinct histories,
+        :mod:`~spcoae_torch.engine.rejuvenation`): assignments ``[B, N]``, their counts and
+        statistics as they are, the caller's generator. Its :attr:`log_joint` starts at 0
+        and tracks the changes only."""
+        self = cls.__new__(cls)
+        self.model, self.log = model, log
+        self.B, self.N = concepts.shape
+        self.values, self.present = log.stacked()
+        self.device, self.dtype = n_ci.device, n_ci.dtype
+        self.generator = generator
+        self.split_merge_per_sweep, self.single_site, self.kinds = 0, False, KINDS
+        self._next_kind = 0
+        self.proposed = dict.fromkeys(KINDS, 0)
+        self.accepted = dict.fromkeys(KINDS, 0)
+        self.pair_logits = {kind: self._pair_logits(kind) for kind in ("C", "i")}
+        self.concepts, self.positions = concepts.clone(), positions.clone()
+        self.n_ci, self.stats = n_ci, {name: dict(s) for name, s in stats.items()}
+        self.log_joint = torch.zeros(self.B, device=self.device, dtype=self.dtype)
+        return self
+
     def _pair_logits(self, kind: Kind) -> Tensor:
         """``log P(b | a) [N, N]`` of the split-merge pairs on the slots of ``kind``.
 

@@ -54,16 +54,23 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from spcoae_torch.engine.gibbs import where_rows
+from spcoae_torch.engine.gibbs import KINDS, GibbsSampler, where_rows
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.observation_log import ObservationLog
 from spcoae_torch.engine.particles import History, ParticleState
 from spcoae_torch.models.base import Stats, unique_rows
 from spcoae_torch.rng import categorical_cdf, shifted_exp
 
-#: The defaults of ``--rejuvenate-window`` and ``--rejuvenate-every`` (benchmarks/rejuvenation.py).
-DEFAULT_WINDOW = 10
+#: The defaults of ``--rejuvenate-window``, ``--rejuvenate-every`` and
+#: ``--rejuvenate-split-merge``, chosen from benchmarks/rejuvenation.py: at 0.4 m on two
+#: generated homes (211 and 256 observations, 3 orders each, R = 1000) one sweep over 20 sites
+#: every 5 steps (4 sites per step) lifts the final ARI of C from 0.91 / 0.93 (the paper's
+#: filter) to 0.999 / 0.977 and the particles' mean log joint by 42 / 36 nats, as much as 40
+#: sites per step do, at about twice the time of a step. Split-merge proposals per particle
+#: cost about ten filter steps each and are off by default.
+DEFAULT_WINDOW = 20
 DEFAULT_EVERY = 5
+DEFAULT_SPLIT_MERGE = 0
 
 
 @dataclass(frozen=True)
@@ -74,21 +81,25 @@ class Rejuvenation:
         sweeps: Gibbs sweeps over the window per rejuvenation; 0 is the paper's filter.
         window: W, the observations moved per sweep (see the module).
         every: rejuvenate after every ``every``-th step (when n is a multiple of it).
+        split_merge: split-merge proposals per rejuvenation after the sweeps, over the whole
+            history, cycling through the kinds of :meth:`GibbsSampler.split_merge` (concepts,
+            position distributions, places).
     """
 
     sweeps: int = 0
     window: int = DEFAULT_WINDOW
     every: int = DEFAULT_EVERY
+    split_merge: int = DEFAULT_SPLIT_MERGE
 
     def __post_init__(self) -> None:
-        for name, low in (("sweeps", 0), ("window", 1), ("every", 1)):
+        for name, low in (("sweeps", 0), ("window", 1), ("every", 1), ("split_merge", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < low:
                 raise ValueError(f"rejuvenation {name} must be an int >= {low}, got {value!r}")
 
     @property
     def active(self) -> bool:
-        return self.sweeps > 0
+        return self.sweeps > 0 or self.split_merge > 0
 
     def due(self, num_observations: int) -> bool:
         """Whether the step that brought the count to ``num_observations`` rejuvenates."""
@@ -115,12 +126,19 @@ def rejuvenate(
     *,
     sweeps: int,
     window: int,
+    split_merge: int = 0,
+    first_kind: int = 0,
 ) -> ParticleState:
-    """``sweeps`` Gibbs sweeps of every particle over a window of past observations.
+    """``sweeps`` Gibbs sweeps of every particle over a window of past observations, then
+    ``split_merge`` split-merge proposals.
 
     Args:
         state: particles with their own :class:`History` ``[R, n]`` and ``n`` observations.
         log: the ``n`` observations' encoded values.
+        split_merge: Metropolis-Hastings split-merge proposals (:meth:`GibbsSampler.split_merge`,
+            each invariant for the target), the kinds cycling from ``KINDS[first_kind]``; every
+            particle makes its own proposal (a proposal per distinct history would move copies
+            together and keep them copies).
 
     Returns the moved state: counts ``n_ci [R, L, K]``, statistics and histories changed, the
     log weights ``[R]`` and the log evidence unchanged.
@@ -140,7 +158,7 @@ def rejuvenate(
     n = state.num_observations
     if len(log) != n:
         raise ValueError(f"{n} observations learned but {len(log)} logged")
-    if n == 0 or sweeps == 0:
+    if n == 0 or (sweeps == 0 and split_merge == 0):
         return state
     sites = torch.tensor(window_sites(n, window, generator), dtype=torch.long)
     history = torch.cat([state.history.concepts, state.history.positions], 1)
@@ -170,13 +188,21 @@ def rejuvenate(
                     stats[c.name] = where_rows(same, previous, moved[c.name])
             concepts, positions = concepts[parent].clone(), positions[parent].clone()
             concepts[:, m], positions[:, m] = new_c, new_i
+    concepts, positions = concepts[group], positions[group]
+    n_ci, stats = n_ci[group], _rows(stats, group)
+    if split_merge and n >= 2:  # per particle: copies of a history propose independently
+        sampler = GibbsSampler.on_rows(model, log, concepts, positions, n_ci, stats, generator)
+        for j in range(split_merge):
+            sampler.split_merge(KINDS[(first_kind + j) % len(KINDS)])
+        concepts, positions = sampler.concepts, sampler.positions
+        n_ci, stats = sampler.n_ci, sampler.stats
     return ParticleState(
-        n_ci=n_ci[group],
-        stats=_rows(stats, group),
+        n_ci=n_ci,
+        stats=stats,
         log_weights=state.log_weights,
         log_evidence=state.log_evidence,
         genealogy=state.genealogy,
-        history=History(concepts[group], positions[group]),
+        history=History(concepts, positions),
     )
 
 

@@ -33,7 +33,11 @@ from typing import Any
 import yaml
 
 from spcoae_torch.engine import RESAMPLERS, Hyperparameters
-from spcoae_torch.engine.rejuvenation import DEFAULT_EVERY, DEFAULT_WINDOW
+from spcoae_torch.engine.rejuvenation import (
+    DEFAULT_EVERY,
+    DEFAULT_SPLIT_MERGE,
+    DEFAULT_WINDOW,
+)
 from spcoae_torch.envs import DEFAULT_CLEARANCE, DEFAULT_SPACING, MODES
 from spcoae_torch.errors import UserError
 from spcoae_torch.exploration.modalities import check_modalities
@@ -197,7 +201,7 @@ class FilterConfig:
     rejuvenate: int = option(
         0,
         "resample-move rejuvenation: Gibbs sweeps over past observations after resampling "
-        "(0: the paper's filter)",
+        "(0 with --rejuvenate-split-merge 0: the paper's filter)",
         flag="rejuvenate",
     )
     rejuvenate_window: int = option(
@@ -208,6 +212,12 @@ class FilterConfig:
     )
     rejuvenate_every: int = option(
         DEFAULT_EVERY, "rejuvenate after every N-th step", flag="rejuvenate-every"
+    )
+    rejuvenate_split_merge: int = option(
+        DEFAULT_SPLIT_MERGE,
+        "split-merge proposals per particle and rejuvenation, over the whole history "
+        "(concepts, position distributions and places in turn)",
+        flag="rejuvenate-split-merge",
     )
 
     def __post_init__(self) -> None:
@@ -222,6 +232,15 @@ class FilterConfig:
             )
         _positive_int(self.rejuvenate_window, "filter.rejuvenate_window (--rejuvenate-window)")
         _positive_int(self.rejuvenate_every, "filter.rejuvenate_every (--rejuvenate-every)")
+        if (
+            isinstance(self.rejuvenate_split_merge, bool)
+            or not isinstance(self.rejuvenate_split_merge, int)
+            or self.rejuvenate_split_merge < 0
+        ):
+            raise ValueError(
+                "filter.rejuvenate_split_merge (--rejuvenate-split-merge) must be an integer "
+                f">= 0, got {self.rejuvenate_split_merge!r}"
+            )
         check_choices(self)
         if self.ess_threshold is not None:
             _number(self.ess_threshold, "filter.ess_threshold")

@@ -78,6 +78,7 @@ def build_explorer(config: RunConfig, env: Environment | None = None) -> Explore
         rejuvenate=config.filter.rejuvenate,
         rejuvenate_window=config.filter.rejuvenate_window,
         rejuvenate_every=config.filter.rejuvenate_every,
+        rejuvenate_split_merge=config.filter.rejuvenate_split_merge,
     )
     return Explorer(
         pf,
