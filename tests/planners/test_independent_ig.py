@@ -244,3 +244,59 @@ def test_the_support_sampler_names_the_sample_mode_without_a_support(setting):
 def test_samplers_are_named_by_their_class():
     for sampler in SAMPLERS.values():
         assert repr(sampler()) == f"{sampler.__name__}()"
+
+
+def score_exact(setting, **options):
+    _, model, pf, _, _ = setting
+    planner = InformationGain("paper", mode="exact", normalise=True, **options)
+    return planner.score(
+        model, pf.state, {"position": torch.as_tensor(CANDIDATES)}, weights=pf.weights()
+    )
+
+
+def test_the_information_gain_is_reported_with_the_utilities(setting):
+    result = score_exact(setting)
+    if hasattr(result, "information_gain"):
+        torch.testing.assert_close(result.information_gain, utilities_of(result))
+
+
+@pytest.mark.parametrize("max_elements", [1, 3, 40, 500])
+def test_any_memory_bound_gives_the_same_exact_value(setting, max_elements):
+    expected = utilities_of(score_exact(setting))
+    got = utilities_of(score_exact(setting, max_elements=max_elements))
+    torch.testing.assert_close(got, expected, rtol=1e-12, atol=1e-14)
+
+
+def test_defaults_and_refusals_of_the_planner():
+    planner = InformationGain()
+    assert planner.num_pseudo == 10 and planner.max_support == 4096  # the paper's J
+    assert InformationGain(max_support=1, max_elements=1).max_elements == 1
+    for key in ("max_support", "max_elements"):
+        for bad in (0, -2, 1.5, "8"):
+            with pytest.raises(ValueError, match=f"^{key} must be an int >= 1, got"):
+                InformationGain(**{key: bad})
+    with pytest.raises(
+        ValueError,
+        match=r"^sampler must be one of \('auto', 'component', 'support', 'pooled'\), got 'x'",
+    ):
+        InformationGain(sampler="x")
+
+
+def test_missing_supports_and_generators_are_named(setting):
+    _, model, pf, _, _ = setting
+    candidates = {"position": torch.as_tensor(CANDIDATES)}
+    with pytest.raises(ValueError, match="^sampling IG draws random numbers"):
+        InformationGain().score(model, pf.state, candidates)
+    words = model.component("words")
+    length = words.pseudo_length
+    words.pseudo_length = "observed"
+    try:
+        with pytest.raises(
+            ValueError,
+            match=r"^exact mode needs a finite support of at most 4096 values for the sampled "
+            r"modalities \['words'\] \(see each component's enumerate_support; a bag of words "
+            r"has one for one-word pseudo-utterances\)$",
+        ):
+            InformationGain(mode="exact").score(model, pf.state, candidates)
+    finally:
+        words.pseudo_length = length
