@@ -18,10 +18,11 @@ tensorised over ``B`` independent chains (the chain dimension leads, like the pa
       p(C_n = l, i_n = k | rest) ∝ p(x_n | k, x_-n) p(S_n | l, S_-n)
                                    (t_lk^-n + γ/K)/(t_l^-n + γ) · (t_l^-n + α/L)/(t^-n + α);
 
-- **split-merge moves** (:meth:`GibbsSampler.split_merge`), alternately on the concepts C
-  (their components: the words) and on the position distributions i (the positions): single
-  sites cannot empty a slot into another or fill a new one with a group, which is how the
-  chains get stuck (a new slot costs α/L or γ/K and a broad prior predictive at once). The
+- **split-merge moves** (:meth:`GibbsSampler.split_merge`), in turn on the concepts C (their
+  components: the words), on the position distributions i (the positions) and on places
+  (exclusive (C, i) cells, both at once): single sites cannot empty a slot into another or
+  fill a new one with a group, which is how the chains get stuck (a new slot costs α/L or
+  γ/K and a broad prior predictive at once). The
   proposal is Dahl's sequentially-allocated merge-split (SAMS; Dahl 2003, "An improved
   merge-split sampler for conjugate Dirichlet process mixture models"), a one-pass variant of
   Jain & Neal's (2004) restricted Gibbs launch: pick an ordered pair of observations (a, b)

@@ -31,7 +31,15 @@ sweep visits them in a random order. Why both halves:
 - the schedule (which sites, in which order) is drawn from the filter's generator
   independently of the particles' states and shared by all of them, which keeps every site
   update an exact Gibbs step and lets the observation's value broadcast over the particles
-  (``x [1, *event]``), so a site costs about one filter step without its resampling.
+  (``x [1, *event]``); computed once per distinct history (:func:`rejuvenate`), a site costs
+  about a third of a filter step at R = 1000.
+
+The defaults (one sweep over W = 20 sites every 5 steps) come from the accuracy sweep of
+benchmarks/rejuvenation.py (see :data:`DEFAULT_WINDOW`). ``split_merge`` adds, after the
+sweeps, Metropolis-Hastings split-merge proposals over the whole history (the batch
+posterior's, :meth:`~spcoae_torch.engine.gibbs.GibbsSampler.split_merge`, each particle its
+own), for the modes single sites cannot leave (two places in one concept and one position
+distribution); they cost about ten filter steps per proposal, so they are off by default.
 
 Each particle keeps its own history (:class:`~spcoae_torch.engine.particles.History`; the
 genealogy cannot represent moved histories) and the filter keeps the observations' encoded
