@@ -65,7 +65,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=None,
         metavar="N",
-        help="split-merge proposals per sweep (default: N observations / 20)",
+        help="split-merge proposals per sweep (default: N observations / 5)",
     )
     parser.add_argument("--seed", type=int, default=0, help="random seed (default: %(default)s)")
     add_threads(parser)

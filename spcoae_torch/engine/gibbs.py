@@ -217,8 +217,9 @@ class GibbsSampler:
         num_chains: B.
         seed: seeds the sampler's own generator.
         split_merge: split-merge proposals per sweep (each of C and of i, alternately);
-            default ``max(2, N // 20)``: a proposal walks the members of one or two slots
-            (about 2N / (slots in use) of them), so this costs about what the Gibbs scan does.
+            default ``max(2, N // 5)``: on 3LDK_01 at 0.4 m (188 observations) chains from
+            random labels stayed 9 nats below the truth-started ones after 150 sweeps with
+            N // 20 (R-hat 1.75) and agreed after 80 with N // 5 (spread 4 nats, R-hat 1.05).
         single_site: whether a sweep starts with a Gibbs scan (``False``: split-merge moves
             only, which are irreducible by themselves; the tests check them alone).
         kinds: the split-merge kinds a sweep cycles through (default :data:`KINDS`).
@@ -251,7 +252,7 @@ class GibbsSampler:
         first = next(iter(values.values()))
         self.device, self.dtype = first.device, _dtype_of(log)
         self.generator = torch.Generator(device=self.device).manual_seed(seed)
-        self.split_merge_per_sweep = max(2, self.N // 20) if split_merge is None else split_merge
+        self.split_merge_per_sweep = max(2, self.N // 5) if split_merge is None else split_merge
         self.single_site = single_site
         unknown = sorted(set(kinds) - set(KINDS))
         if unknown or not kinds:
