@@ -152,7 +152,7 @@ def test_resume_after_a_crash_equals_the_uninterrupted_run(tmp_path):
     # As if the process died after logging step 5 with its last checkpoint at step 4.
     shutil.copy(tmp_path / "four" / "checkpoint.pt", cut / "checkpoint.pt")
     assert len(open(cut / LOG).readlines()) == 5
-    assert torch.load(cut / "checkpoint.pt", weights_only=False)["explorer"]["steps"] == 4
+    assert torch.load(cut / "checkpoint.pt", weights_only=True)["explorer"]["steps"] == 4
     resumed = explore(cut, {"steps": 6}, resume=True, progress=False)
     for key in ("ari_C_padded", "ari_i_padded", "ari_C", "travel_cells_per_step", "nms_C"):
         assert resumed[key] == pytest.approx(whole[key], abs=1e-12), key

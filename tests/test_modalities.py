@@ -144,7 +144,7 @@ def test_a_vision_run_logs_learns_and_resumes(tmp_path, teaching_01):
     ] == [r["candidate"] for r in log]
     for key in ("ari_C", "ari_i", "travel_cells", "lsr_C"):
         assert resumed[key] == summary[key], key
-    state = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=False)
+    state = torch.load(tmp_path / "whole" / "checkpoint.pt", weights_only=True)
     counts = state["explorer"]["filter"]["tensors"]["stats.vision.counts"]
     mass = torch.as_tensor(counts).sum((-1, -2))  # [R]: one per image learned
     torch.testing.assert_close(mass, torch.full_like(mass, float(len(with_image))))

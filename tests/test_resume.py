@@ -31,7 +31,7 @@ def test_resumed_run_equals_uninterrupted_run(ess_threshold):
     torch.save(first.state_dict(), buffer)
     buffer.seek(0)
     resumed = ParticleFilter(paper_model(), 200, seed=999, ess_threshold=ess_threshold)
-    resumed.load_state_dict(torch.load(buffer, weights_only=False))
+    resumed.load_state_dict(torch.load(buffer, weights_only=True))
     run(resumed, DATA[5:])
     for key, tensor in whole.state.tensors().items():
         assert torch.equal(tensor, resumed.state.tensors()[key]), key

@@ -288,7 +288,7 @@ def test_resume_from_state_dict_draws_the_same_sentences(flat, builtin, pipeline
     torch.save({"teacher": first.state_dict()}, buffer)
     json.dumps(first.state_dict())  # and plain JSON would do too
     buffer.seek(0)
-    state = torch.load(buffer, weights_only=False)["teacher"]
+    state = torch.load(buffer, weights_only=True)["teacher"]
     resumed = SentenceTeacher(flat, builtin, pipeline=pipeline, seed=99)  # the state wins
     resumed.load_state_dict(state)
     assert resumed.last_sentence == first.last_sentence

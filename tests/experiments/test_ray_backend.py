@@ -111,7 +111,7 @@ def fingerprint(out, names=NAMES) -> dict[str, tuple]:
                 for row in csv.DictReader(handle)
             ]
         assert len(rows) == SIZES["steps"], run.folder
-        checkpoint = torch.load(run.folder / "checkpoint.pt", weights_only=False)
+        checkpoint = torch.load(run.folder / "checkpoint.pt", weights_only=True)
         prints[name_of(run.folder)] = (rows, canonical(checkpoint))
     return prints
 
@@ -140,7 +140,7 @@ def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("reference")
     run_all(plan(out), progress=False)
     prints = fingerprint(out)
-    assert torch.load(plan(out)[0].folder / "checkpoint.pt", weights_only=False)["explorer"][
+    assert torch.load(plan(out)[0].folder / "checkpoint.pt", weights_only=True)["explorer"][
         "filter"
     ]["tensors"]["log_weights"].dtype == (torch.float64)
     return prints
