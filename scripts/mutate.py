@@ -106,6 +106,7 @@ MODULES: dict[str, tuple[str, list[str]]] = {
         "spcoae_torch/engine/resampling.py",
         [
             "tests/test_resampling_definition.py",
+            "tests/test_resampling_devices.py",
             "tests/test_resampling.py",
         ],
     ),

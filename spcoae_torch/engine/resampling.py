@@ -44,9 +44,7 @@ def residual(weights: Tensor, generator: torch.Generator, num: int) -> Tensor:
     """⌊M w⌋ copies of each particle, the rest drawn multinomially from the residuals."""
     scaled = num * weights
     copies = torch.floor(scaled).long()
-    deterministic = torch.repeat_interleave(
-        torch.arange(len(weights), device=weights.device), copies
-    )
+    deterministic = torch.repeat_interleave(copies)  # index r repeated copies[r] times
     rest = num - int(copies.sum())
     if rest == 0:
         return deterministic

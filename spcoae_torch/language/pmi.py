@@ -15,8 +15,8 @@ from torch import Tensor
 
 def pmi_table(pi: Tensor, phi: Tensor, W: Tensor) -> Tensor:
     """``pi [L]``, ``phi [L, K]``, ``W [L, G]`` -> PMI ``[K, G]`` (nats)."""
-    joint = pi.unsqueeze(-1) * phi  # p(C = l, i = k)  [L, K]
-    c_given_i = joint / joint.sum(0, keepdim=True)
+    joint = pi[:, None] * phi  # p(C = l, i = k)  [L, K]
+    c_given_i = joint / joint.sum(0)  # p(C = l | i = k): each column over its total  [L, K]
     s_given_i = c_given_i.T @ W  # [K, G]
     s = pi @ W  # [G]
     return torch.log(s_given_i) - torch.log(s)
@@ -29,8 +29,7 @@ def top_words(
     table = pmi_table(pi, phi, W)
     result = {}
     for k in slots:
-        values, order = torch.sort(table[k], descending=True)
-        result[int(k)] = [
-            (words[g], float(v)) for v, g in zip(values[:top], order[:top], strict=True)
-        ]
+        row = table[k]  # [G]
+        order = torch.argsort(row, descending=True)[:top]
+        result[int(k)] = [(words[g], float(row[g])) for g in order]
     return result
