@@ -10,6 +10,7 @@ module), and subtracts it from the wrapped planner's utilities.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import torch
@@ -92,11 +93,19 @@ class TravelCost(Planner):
 
 @dataclass(frozen=True)
 class TravelCostOptions:
-    """The option of every ``-cost`` planner: the weight of the travel cost."""
+    """The option of every ``-cost`` planner: the weight of the travel cost.
+
+    A ``-cost`` planner's options derive from this class and the wrapped planner's options
+    (``class XCostOptions(TravelCostOptions, XOptions)``): ``__post_init__`` checks the wrapped
+    planner's options first (the next ``__post_init__`` in the MRO, if any), then ``eta``.
+    """
 
     eta: float = option(0.005, "travel-cost weight η per cell (Eq. argmax_IG_cost)", flag="eta")
 
     def __post_init__(self) -> None:
+        wrapped_check = getattr(super(), "__post_init__", None)
+        if wrapped_check is not None:
+            wrapped_check()
         if isinstance(self.eta, bool) or not isinstance(self.eta, int | float):
             raise ValueError(f"eta must be a finite number >= 0, got {self.eta!r}")
         if not (math.isfinite(self.eta) and self.eta >= 0):
@@ -111,40 +120,45 @@ def _without_eta(options: object) -> dict:
 class InformationGainCostOptions(TravelCostOptions, InformationGainOptions):
     """``ig-cost``: the IG options and ``eta``."""
 
-    def __post_init__(self) -> None:
-        InformationGainOptions.__post_init__(self)
-        TravelCostOptions.__post_init__(self)
-
 
 @dataclass(frozen=True)
 class EntropyCostOptions(TravelCostOptions, EntropyOptions):
     """``entropy-cost``: the entropy planner's options and ``eta``."""
 
-    def __post_init__(self) -> None:
-        EntropyOptions.__post_init__(self)
-        TravelCostOptions.__post_init__(self)
+
+def _register_cost(
+    name: str,
+    planner: Callable[..., Planner],
+    options: type[TravelCostOptions],
+    *,
+    label: str,
+    summary: str,
+    order: int,
+) -> None:
+    """Register ``name`` as ``WithTravelCost(planner(options but eta), eta=options.eta)``."""
+
+    def build(values: TravelCostOptions) -> WithTravelCost:
+        return WithTravelCost(planner(**_without_eta(values)), eta=values.eta)
+
+    register_planner(name, options=options, label=label, summary=summary, order=order)(build)
 
 
-@register_planner(
+_register_cost(
     "ig-cost",
-    options=InformationGainCostOptions,
+    InformationGain,
+    InformationGainCostOptions,
     label="SpCoAE with travel cost",
     summary="(B) SpCoAE with travel cost: IG − η · A* cells",
     order=1,
 )
-def _information_gain_cost(options: InformationGainCostOptions) -> WithTravelCost:
-    return WithTravelCost(InformationGain(**_without_eta(options)), eta=options.eta)
-
-
-@register_planner(
+_register_cost(
     "entropy-cost",
-    options=EntropyCostOptions,
+    EntropyPlanner,
+    EntropyCostOptions,
     label="Algorithm 3 with travel cost",
     summary="Algorithm 3 minus η · A* cells",
     order=3,
 )
-def _entropy_cost(options: EntropyCostOptions) -> WithTravelCost:
-    return WithTravelCost(EntropyPlanner(**_without_eta(options)), eta=options.eta)
 
 
 @register_planner(
