@@ -40,6 +40,15 @@ from spcoae_torch.models.base import Component
 MAX_ELEMENTS = 2**22
 
 
+def check_num_pseudo(num_pseudo: object) -> None:
+    """``ValueError`` unless ``num_pseudo`` (the ``J`` pseudo-observations) is an int >= 1.
+
+    The one check of ``J`` for the planners and their options dataclasses (a bool is refused).
+    """
+    if isinstance(num_pseudo, bool) or not isinstance(num_pseudo, int) or num_pseudo < 1:
+        raise ValueError(f"num_pseudo (J) must be an int >= 1, got {num_pseudo!r}")
+
+
 @dataclass(frozen=True)
 class Scores:
     """What one scoring of ``A`` candidates measured.

@@ -64,7 +64,14 @@ from torch import Tensor
 
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
-from spcoae_torch.planners.base import MAX_ELEMENTS, Planner, Scores, ScoringInputs, validate
+from spcoae_torch.planners.base import (
+    MAX_ELEMENTS,
+    Planner,
+    Scores,
+    ScoringInputs,
+    check_num_pseudo,
+    validate,
+)
 from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import PseudoObservationTables, softmax
 from spcoae_torch.rng import categorical, categorical_cdf
@@ -116,8 +123,7 @@ class EntropyPlanner(Planner):
         max_support: int = 4096,
         max_elements: int = MAX_ELEMENTS,
     ) -> None:
-        if isinstance(num_pseudo, bool) or not isinstance(num_pseudo, int) or num_pseudo < 1:
-            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {num_pseudo!r}")
+        check_num_pseudo(num_pseudo)
         if per_candidate is not None and (
             isinstance(per_candidate, bool)
             or not isinstance(per_candidate, int)
@@ -435,10 +441,7 @@ class EntropyOptions:
     normalise: bool = option(False, "drop the factor J", spec="normalise", cli=False)
 
     def __post_init__(self) -> None:
-        if isinstance(self.num_pseudo, bool) or not isinstance(self.num_pseudo, int):
-            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {self.num_pseudo!r}")
-        if self.num_pseudo < 1:
-            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {self.num_pseudo!r}")
+        check_num_pseudo(self.num_pseudo)
 
 
 @register_planner(

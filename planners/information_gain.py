@@ -73,7 +73,13 @@ from typing import ClassVar, Literal
 import torch
 from torch import Tensor
 
-from spcoae_torch.planners.base import MAX_ELEMENTS, Planner, Scores, ScoringInputs
+from spcoae_torch.planners.base import (
+    MAX_ELEMENTS,
+    Planner,
+    Scores,
+    ScoringInputs,
+    check_num_pseudo,
+)
 from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import PseudoObservationTables, log_einsum, softmax
 from spcoae_torch.rng import categorical
@@ -426,8 +432,7 @@ class InformationGain(Planner):
     ) -> None:
         if form not in FORMS:
             raise ValueError(f"form must be one of {FORMS}, got {form!r}")
-        if isinstance(num_pseudo, bool) or not isinstance(num_pseudo, int) or num_pseudo < 1:
-            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {num_pseudo!r}")
+        check_num_pseudo(num_pseudo)
         if mode not in ("sample", "exact"):
             raise ValueError(f"mode must be 'sample' or 'exact', got {mode!r}")
         if not isinstance(sampler, Sampler):
@@ -497,10 +502,7 @@ class InformationGainOptions:
     )
 
     def __post_init__(self) -> None:
-        if isinstance(self.num_pseudo, bool) or not isinstance(self.num_pseudo, int):
-            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {self.num_pseudo!r}")
-        if self.num_pseudo < 1:
-            raise ValueError(f"num_pseudo (J) must be an int >= 1, got {self.num_pseudo!r}")
+        check_num_pseudo(self.num_pseudo)
 
 
 @register_planner(
