@@ -139,7 +139,22 @@ class Units(ABC):
         ``[A, R, L]`` and on ``i`` ``[A, R, K]``: ``[A, R, M]``."""
 
 
-class OnConcepts(Units):
+class _OnOneIndex(Units):
+    """Every sampled modality is on the same index (``C`` or ``i``): a unit is a slot of that
+    index, so a component's slot is the unit and its distinct-slot ids are the unit keys."""
+
+    @property
+    def logit_width(self) -> int:
+        return max(self.L, self.K)
+
+    def slot(self, m: Tensor, attach: str) -> Tensor:
+        return m
+
+    def keys(self, inverse: Tensor, attach: str) -> Tensor:
+        return inverse
+
+
+class OnConcepts(_OnOneIndex):
     """Every sampled modality is on ``C`` (the paper's words): ``m = l``, ``o = k``."""
 
     name = "C"
@@ -148,21 +163,11 @@ class OnConcepts(Units):
         super().__init__(L, K)
         self.M, self.O = L, K
 
-    @property
-    def logit_width(self) -> int:
-        return max(self.L, self.K)
-
     def split(self, t: Tensor) -> Tensor:
         return t
 
     def lk_index(self, m: Tensor, o: Tensor) -> Tensor:
         return m * self.K + o
-
-    def slot(self, m: Tensor, attach: str) -> Tensor:
-        return m
-
-    def keys(self, inverse: Tensor, attach: str) -> Tensor:
-        return inverse
 
     def mixture_logits(
         self, log_prior: Tensor, on_c: Tensor | None, on_i: Tensor | None, size: int
@@ -170,7 +175,7 @@ class OnConcepts(Units):
         return _sum_other(log_prior, on_c, on_i, size)
 
 
-class OnPositions(Units):
+class OnPositions(_OnOneIndex):
     """Every sampled modality is on ``i``: ``m = k``, ``o = l``."""
 
     name = "i"
@@ -179,21 +184,11 @@ class OnPositions(Units):
         super().__init__(L, K)
         self.M, self.O = K, L
 
-    @property
-    def logit_width(self) -> int:
-        return max(self.L, self.K)
-
     def split(self, t: Tensor) -> Tensor:
         return t.transpose(-1, -2)
 
     def lk_index(self, m: Tensor, o: Tensor) -> Tensor:
         return o * self.K + m
-
-    def slot(self, m: Tensor, attach: str) -> Tensor:
-        return m
-
-    def keys(self, inverse: Tensor, attach: str) -> Tensor:
-        return inverse
 
     def mixture_logits(
         self, log_prior: Tensor, on_c: Tensor | None, on_i: Tensor | None, size: int
