@@ -4,6 +4,7 @@
     .venv/bin/python scripts/mutate.py concept_prior pmi          # these modules, at HEAD
     .venv/bin/python scripts/mutate.py all --worktree             # every module, uncommitted
     .venv/bin/python scripts/mutate.py --list                     # the modules and their tests
+    .venv/bin/python scripts/mutate.py information_gain --rerun   # the last run's not killed
 
 For each module it stages a tree under ``mutants/<module>/`` (ignored by git) and runs
 ``mutmut run`` there with the module's focused tests, under ``nice -n 19`` with one BLAS/OpenMP
@@ -21,9 +22,18 @@ install (whose finder comes last on ``sys.meta_path``): the tests import the mut
 What is staged: ``--rev REV`` (default ``HEAD``) takes the package and the tests from that
 commit (``git archive``; other people's uncommitted edits never leak in, and the summary names
 the commit); ``--worktree`` takes the working tree instead (to check a change before committing
-it); ``--tests-worktree`` keeps the package at ``REV`` and takes ``tests/`` from the working tree.
-The mutmut settings are ``[tool.mutmut]`` of ``pyproject.toml``; this script narrows
-``only_mutate`` and the test selection to one module (:data:`MODULES`).
+it); ``--tests-worktree`` keeps the package at ``REV`` and takes ``tests/`` from the working tree,
+``--tests-rev T`` from commit ``T``. The mutmut settings are ``[tool.mutmut]`` of
+``pyproject.toml``; this script narrows ``only_mutate`` and the test selection to one module
+(:data:`MODULES`).
+
+``--rerun`` re-runs, by name, only the mutants that the module's last run (its
+``summary.json``) did not kill, in a freshly staged tree with the tests of ``--rev`` (or the
+working tree's with ``--tests-worktree``, or those of ``--tests-rev``): for checking new tests
+against the survivors without the whole run. The module's file must be the same as in the last
+run (else the mutants' names would mean other mutations; the script refuses), and the new
+summary keeps the last run's verdicts for the mutants it killed (mutmut itself resets every
+verdict when the test selection changes). Each summary records the run's wall time.
 """
 
 from __future__ import annotations
@@ -38,6 +48,7 @@ import shutil
 import subprocess
 import sys
 import tarfile
+import time
 from pathlib import Path
 
 import tomllib
@@ -110,25 +121,26 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/test_resampling.py",
         ],
     ),
-    # The planners' selections leave out test_planner_exact_reference.py (16 filters at
-    # R = 20000: minutes per mutant); the independent reference covers the exact mode.
+    # The planners' selections are their quickest tests that check values: a surviving mutant
+    # runs every selected test that reaches it, about a minute each with the whole planner
+    # suite on this shared 2-core machine. Left out: test_planner_exact_reference.py (16
+    # filters at R = 20000), and test_planner_forms.py, test_planner_generic.py and
+    # test_planner_battery.py (the samplers against each other, the third modality, the toys
+    # and the particle order: checks of the same code at coarser tolerances).
     "information_gain": (
         "spcoae_torch/planners/information_gain.py",
         [
+            "tests/planners/test_ig_seeded_paths.py",
             "tests/planners/test_independent_ig.py",
-            "tests/planners/test_planner_forms.py",
             "tests/planners/test_planner_interface.py",
-            "tests/planners/test_planner_generic.py",
-            "tests/planners/test_planner_battery.py",
         ],
     ),
     "entropy": (
         "spcoae_torch/planners/entropy.py",
         [
+            "tests/planners/test_entropy_planner_values.py",
             "tests/planners/test_planner_entropy.py",
             "tests/planners/test_planner_interface.py",
-            "tests/planners/test_planner_generic.py",
-            "tests/planners/test_planner_battery.py",
         ],
     ),
 }
@@ -147,39 +159,48 @@ def check_config() -> dict:
     return config
 
 
-def stage(stage_dir: Path, rev: str | None, tests_worktree: bool) -> str:
-    """Lay out the tree to mutate in ``stage_dir``; returns what was staged (a commit or
-    ``worktree``)."""
+def extract(stage_dir: Path, rev: str, parts: list[str]) -> str:
+    """``parts`` as of commit ``rev`` into ``stage_dir`` (``git archive``); returns the commit."""
+    commit = git("rev-parse", rev)
+    archive = subprocess.run(
+        ["git", "-C", str(ROOT), "archive", "--format=tar", commit, *parts],
+        check=True,
+        capture_output=True,
+    ).stdout
+    with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+        tar.extractall(stage_dir, filter="data")
+    return commit
+
+
+def copy_worktree(stage_dir: Path, parts: list[str]) -> None:
+    for part in parts:
+        source = ROOT / part
+        if source.is_dir():
+            shutil.copytree(source, stage_dir / part, ignore=shutil.ignore_patterns("__pycache__"))
+        else:
+            shutil.copy2(source, stage_dir / part)
+
+
+def stage(stage_dir: Path, rev: str | None, tests: str | None) -> str:
+    """Lay out the tree to mutate in ``stage_dir``: the package of commit ``rev`` (``None``:
+    the working tree) and the tests of the same, or of ``tests`` (a commit, or ``"worktree"``).
+    Returns what was staged (commits, or ``worktree``)."""
     if stage_dir.exists():
         shutil.rmtree(stage_dir)
     stage_dir.mkdir(parents=True)
-    parts = ["spcoae_torch", *MAPPED, "tests", "pyproject.toml"]
+    package = ["spcoae_torch", *MAPPED, "pyproject.toml"]
     if rev is None:
-        for part in parts:
-            source = ROOT / part
-            if source.is_dir():
-                shutil.copytree(
-                    source, stage_dir / part, ignore=shutil.ignore_patterns("__pycache__")
-                )
-            else:
-                shutil.copy2(source, stage_dir / part)
+        copy_worktree(stage_dir, [*package, "tests"])
         staged = "worktree (based on " + git("rev-parse", "HEAD") + ")"
     else:
-        commit = git("rev-parse", rev)
-        archive = subprocess.run(
-            ["git", "-C", str(ROOT), "archive", "--format=tar", commit, *parts],
-            check=True,
-            capture_output=True,
-        ).stdout
-        with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
-            tar.extractall(stage_dir, filter="data")
-        staged = commit
-        if tests_worktree:
-            shutil.rmtree(stage_dir / "tests")
-            shutil.copytree(
-                ROOT / "tests", stage_dir / "tests", ignore=shutil.ignore_patterns("__pycache__")
-            )
+        staged = extract(stage_dir, rev, package)
+        if tests is None:
+            extract(stage_dir, rev, ["tests"])
+        elif tests == "worktree":
+            copy_worktree(stage_dir, ["tests"])
             staged += " (tests from the working tree)"
+        else:
+            staged += f" (tests of {extract(stage_dir, tests, ['tests'])})"
     for folder in MAPPED:  # package-dir: models/ -> spcoae_torch/models/
         shutil.move(stage_dir / folder, stage_dir / "spcoae_torch" / folder)
     return staged
@@ -199,14 +220,31 @@ def write_config(stage_dir: Path, base: dict, path: str, tests: list[str]) -> No
     pyproject.write_text(text.rstrip() + "\n\n" + "\n".join(lines) + "\n")
 
 
-def summarise(stage_dir: Path, module: str, path: str, staged: str) -> dict:
-    """Counts per status from mutmut's ``.meta`` file, and the survivors' diffs."""
+def exit_codes(stage_dir: Path, path: str) -> dict[str, int | None]:
+    """mutmut's exit code of every mutant of ``path`` (``None``: not run), from its ``.meta``."""
     meta = stage_dir / "mutants" / (path + ".meta")
-    codes = json.loads(meta.read_text())["exit_code_by_key"] if meta.exists() else {}
+    return json.loads(meta.read_text())["exit_code_by_key"] if meta.exists() else {}
+
+
+def previous_killed(previous: dict, codes: dict[str, int | None], names: list[str]) -> list[str]:
+    """The mutants that the last run killed: all of this run's but the re-run ``names``."""
+    rerun = set(names)
+    killed = [n for n in codes if n not in rerun]
+    if len(killed) != previous["killed"] or not rerun <= set(codes):
+        raise SystemExit("--rerun: the mutants differ from the last run's; run the whole module")
+    return killed
+
+
+def summarise(
+    stage_dir: Path, module: str, path: str, staged: str, seconds: int, kept: dict[str, str]
+) -> dict:
+    """Counts per status from mutmut's ``.meta`` file (``kept``: verdicts carried over from
+    the last run, by name), and the survivors' diffs."""
+    codes = exit_codes(stage_dir, path)
     counts: dict[str, int] = {}
     by_status: dict[str, list[str]] = {}
     for name, code in sorted(codes.items()):
-        status = status_by_exit_code[code]
+        status = kept[name] if name in kept else status_by_exit_code[code]
         counts[status] = counts.get(status, 0) + 1
         by_status.setdefault(status, []).append(name)
     survivors = {}
@@ -225,6 +263,8 @@ def summarise(stage_dir: Path, module: str, path: str, staged: str) -> dict:
         "file": path,
         "staged": staged,
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "seconds": seconds,
+        "carried_over": len(kept),
         "total": total,
         "killed": killed,
         "score": round(killed / total, 4) if total else None,
@@ -242,10 +282,29 @@ def git(*args: str) -> str:
     ).stdout.strip()
 
 
+def previous_run(stage_dir: Path, path: str) -> tuple[dict, bytes]:
+    """The last run's summary and the mutated file it staged (for ``--rerun``)."""
+    summary_path = stage_dir / "summary.json"
+    if not summary_path.exists():
+        raise SystemExit(f"--rerun: no {summary_path}; run the module once first")
+    return json.loads(summary_path.read_text()), (stage_dir / path).read_bytes()
+
+
 def run_module(module: str, args: argparse.Namespace, base: dict) -> dict:
     path, tests = MODULES[module]
     stage_dir = OUT / module
-    staged = stage(stage_dir, None if args.worktree else args.rev, args.tests_worktree)
+    previous, previous_file = previous_run(stage_dir, path) if args.rerun else (None, b"")
+    tests_from = "worktree" if args.tests_worktree else args.tests_rev
+    staged = stage(stage_dir, None if args.worktree else args.rev, tests_from)
+    names: list[str] = []
+    if previous is not None:
+        if (stage_dir / path).read_bytes() != previous_file:
+            raise SystemExit(
+                f"--rerun: {path} differs from the one the last run mutated "
+                f"({previous['staged']}); run the whole module instead"
+            )
+        names = sorted(n for group in previous["not_killed"].values() for n in group)
+        staged = f"{previous['staged']}; its {len(names)} not killed re-run with {staged}"
     missing = [t for t in tests if not (stage_dir / t.split("::")[0]).exists()]
     tests = [t for t in tests if t not in missing]
     if missing:
@@ -257,8 +316,9 @@ def run_module(module: str, args: argparse.Namespace, base: dict) -> dict:
     env.pop("SPCOAE_REQUIRE_DATA", None)
     print(f"[{module}] {path} at {staged}: mutmut run with {tests}", flush=True)
     command = [str(Path(sys.executable).parent / "mutmut"), "run"]
-    command += ["--max-children", str(args.children)]
+    command += ["--max-children", str(args.children), *names]
     log = stage_dir / "mutmut.log"
+    start = time.monotonic()
     with open(log, "w") as handle:
         result = subprocess.run(
             ["nice", "-n", "19", *command],
@@ -267,12 +327,17 @@ def run_module(module: str, args: argparse.Namespace, base: dict) -> dict:
             stdout=handle,
             stderr=subprocess.STDOUT,
         )
+    seconds = round(time.monotonic() - start)
     if result.returncode != 0:
         print(f"[{module}] mutmut exited with {result.returncode}; see {log}")
-    summary = summarise(stage_dir, module, path, staged)
+    kept = {}
+    if previous is not None:  # the last run's verdicts of the mutants not re-run
+        codes = exit_codes(stage_dir, path)
+        kept = {n: "killed" for n in previous_killed(previous, codes, names)}
+    summary = summarise(stage_dir, module, path, staged, seconds, kept)
     print(
         f"[{module}] killed {summary['killed']} / {summary['total']} "
-        f"({summary['counts']}); summary in {stage_dir / 'summary.json'}"
+        f"({summary['counts']}) in {seconds} s; summary in {stage_dir / 'summary.json'}"
     )
     for name, diff in summary["diffs"].items():
         print(f"--- not killed: {name}\n{diff}")
@@ -285,10 +350,15 @@ def main(argv: list[str] | None = None) -> int:
     source = parser.add_mutually_exclusive_group()
     source.add_argument("--rev", default="HEAD", help="the commit to stage (default HEAD)")
     source.add_argument("--worktree", action="store_true", help="stage the working tree")
-    parser.add_argument(
+    tests = parser.add_mutually_exclusive_group()
+    tests.add_argument(
         "--tests-worktree", action="store_true", help="with --rev: tests from the working tree"
     )
+    tests.add_argument("--tests-rev", help="with --rev: tests from this commit")
     parser.add_argument("--children", type=int, default=1, help="parallel mutants (default 1)")
+    parser.add_argument(
+        "--rerun", action="store_true", help="re-run only the last run's mutants not killed"
+    )
     parser.add_argument("--list", action="store_true", help="list the modules and their tests")
     args = parser.parse_args(argv)
     base = check_config()

@@ -8,9 +8,10 @@ with its exact posterior weight they give the ``R -> ∞`` limit of each IG form
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import torch
@@ -52,6 +53,19 @@ def tiny_model(
         *extra,
     ]
     return SpatialConceptModel(components, ConceptPrior(alpha=1.0, gamma=0.1, L=L, K=K))
+
+
+@contextlib.contextmanager
+def observed_lengths(model: SpatialConceptModel) -> Iterator[None]:
+    """Inside: the words' pseudo-utterances as long as those heard (``pseudo_length=
+    "observed"``), which have no finite support."""
+    words = model.component("words")
+    length = words.pseudo_length
+    words.pseudo_length = "observed"
+    try:
+        yield
+    finally:
+        words.pseudo_length = length
 
 
 class Flag(Component):

@@ -1,0 +1,102 @@
+"""The IG planner's sampling paths at a fixed seed, and how it splits its work into chunks.
+
+Statistical tests (``test_independent_ig.py``) show each sampler centred on the exact value, but
+two samplers with the same law pass them alike. These pin what the docstrings promise of the
+paths themselves:
+
+- ``sampler="auto"`` *is* :class:`SupportSampler` when the sampled modalities have a finite
+  support and :class:`ComponentSampler` otherwise: the same draws from the same seed, bit for
+  bit (the two laws are equal, so only the seeded values can tell them apart);
+- :class:`PooledSampler` draws its pool once per decision, before any chunking, so its value at
+  a seed does not depend on ``max_elements`` (every block of candidates and particles must be
+  visited exactly once);
+- :meth:`IGProblem.chunk_sizes` returns the largest chunk of candidates and block of particles
+  whose tensors fit ``max_elements``, at least one each (found here by trying every size).
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from planner_reference import (
+    CANDIDATES,
+    OBSERVATIONS,
+    filtered_state,
+    observed_lengths,
+    tiny_model,
+)
+
+from spcoae_torch.planners.base import validate
+from spcoae_torch.planners.information_gain import FORMS, IGProblem, InformationGain
+from spcoae_torch.planners.tables import PseudoObservationTables
+
+R = 24
+
+
+@pytest.fixture(scope="module")
+def state():
+    model = tiny_model(L=2, K=3)
+    return model, filtered_state(model, OBSERVATIONS, R, seed=5)
+
+
+def utilities(model, particles, planner: InformationGain, seed: int = 3) -> torch.Tensor:
+    generator = torch.Generator().manual_seed(seed)
+    result = planner.score(model, particles, {"position": CANDIDATES}, generator=generator)
+    return result.utilities
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_auto_is_the_support_sampler_when_there_is_a_support(state, form):
+    model, particles = state
+    auto = utilities(model, particles, InformationGain(form, 4, sampler="auto"))
+    support = utilities(model, particles, InformationGain(form, 4, sampler="support"))
+    component = utilities(model, particles, InformationGain(form, 4, sampler="component"))
+    assert torch.equal(auto, support)
+    assert not torch.equal(auto, component)  # the seeded draws do tell the two paths apart
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_auto_is_the_component_sampler_without_a_support(state, form):
+    model, particles = state
+    with observed_lengths(model):
+        with pytest.raises(ValueError, match="^sample mode needs a finite support"):
+            utilities(model, particles, InformationGain(form, 4, sampler="support"))
+        auto = utilities(model, particles, InformationGain(form, 4, sampler="auto"))
+        component = utilities(model, particles, InformationGain(form, 4, sampler="component"))
+    assert torch.equal(auto, component)
+
+
+@pytest.mark.parametrize("form", FORMS)
+@pytest.mark.parametrize("max_elements", [1, 7, 60, 300])
+def test_the_pooled_value_at_a_seed_does_not_depend_on_the_memory_bound(state, form, max_elements):
+    model, particles = state
+    whole = utilities(model, particles, InformationGain(form, 4, sampler="pooled"))
+    chunked = utilities(
+        model, particles, InformationGain(form, 4, sampler="pooled", max_elements=max_elements)
+    )
+    torch.testing.assert_close(chunked, whole, rtol=1e-12, atol=1e-12)
+
+
+def problem(state, max_elements: int) -> IGProblem:
+    model, particles = state
+    inputs = validate(model, particles, {"position": CANDIDATES}, None, None, None)
+    tables = PseudoObservationTables(model, particles, ["position"])
+    return IGProblem(inputs, tables, "paper", 4, 4096, max_elements)
+
+
+def largest_fitting(limit: int, fits) -> int:
+    """The largest ``n`` in ``1..limit`` with ``fits(n)``, or 1 if none fits."""
+    return max([n for n in range(1, limit + 1) if fits(n)], default=1)
+
+
+@pytest.mark.parametrize("max_elements", [1, 5, 24, 100, 1000, 5000, 10**6])
+@pytest.mark.parametrize(("width", "block", "r_width"), [(1, 1, 1), (3, 2, 5), (7, 40, 2)])
+def test_chunk_sizes_are_the_largest_that_fit(state, max_elements, width, block, r_width):
+    p = problem(state, max_elements)
+    A = p.inputs.num_candidates
+    a_chunk, r_block = p.chunk_sizes(width, block, r_width)
+    assert isinstance(a_chunk, int) and isinstance(r_block, int)
+    assert a_chunk == largest_fitting(A, lambda a: a * R * width <= max_elements)
+    assert r_block == largest_fitting(
+        R, lambda r: r * block <= max_elements and a_chunk * r * r_width <= max_elements
+    )
