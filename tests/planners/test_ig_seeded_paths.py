@@ -100,3 +100,16 @@ def test_chunk_sizes_are_the_largest_that_fit(state, max_elements, width, block,
     assert r_block == largest_fitting(
         R, lambda r: r * block <= max_elements and a_chunk * r * r_width <= max_elements
     )
+
+
+@pytest.mark.parametrize("sampler", ["component", "support"])
+def test_samplers_under_a_binding_memory_bound_centre_on_the_exact_value(state, sampler):
+    """max_elements = 40 splits the candidates and the particles into blocks (whose draws
+    differ from the unchunked ones): the mean of 16 seeds within 4 standard errors of the
+    exact value, which is itself checked against the independent reference."""
+    model, particles = state
+    exact = utilities(model, particles, InformationGain("paper", 1, mode="exact"))
+    planner = InformationGain("paper", 4, sampler=sampler, normalise=True, max_elements=40)
+    draws = torch.stack([utilities(model, particles, planner, seed) for seed in range(16)])
+    z = (draws.mean(0) - exact) / (draws.std(0) / 4)
+    assert (z.abs() < 4).all(), z

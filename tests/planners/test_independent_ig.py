@@ -300,3 +300,42 @@ def test_missing_supports_and_generators_are_named(setting):
             InformationGain(mode="exact").score(model, pf.state, candidates)
     finally:
         words.pseudo_length = length
+
+
+
+@pytest.fixture(scope="module")
+def given_word(setting):
+    """One word per candidate, and the reference's ``log p(x_a, s_a | Z^r)`` ``[A, R]``."""
+    _, _, _, e, hyper = setting
+    said = np.arange(len(CANDIDATES)) % len(VOCABULARY)
+    log_f = [
+        [
+            log_joint_predictive(c, i, e["xs"], e["bags"], candidate, hyper)[s]
+            for c, i in zip(e["concepts"], e["positions"], strict=True)
+        ]
+        for candidate, s in zip(CANDIDATES, said, strict=True)
+    ]
+    return said, np.array(log_f)
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_with_every_modality_given_nothing_is_drawn(setting, given_word, form):
+    """Candidates that give the word too leave nothing to sample: ``f_r = p(x_a, s_a | Z^r)``
+    (1 in ``conditional``), so every sampler and the exact mode give ``Σ_r v_r log [f_r /
+    Σ_r' ω_r' f_r']`` (0 in ``conditional``), whatever the seed."""
+    _, model, pf, e, _ = setting
+    said, log_f = given_word
+    log_w = np.log(e["weights"] / e["weights"].sum())
+    log_den = np.logaddexp.reduce(log_w + log_f, axis=1, keepdims=True)  # [A, 1]
+    v = np.exp(log_w) if form == "paper" else np.exp(log_w + log_f - log_den)
+    expected = 0 * log_den[:, 0] if form == "conditional" else (v * (log_f - log_den)).sum(1)
+    given = {
+        "position": torch.as_tensor(CANDIDATES),
+        "words": torch.eye(len(VOCABULARY), dtype=torch.float64)[said],
+    }
+    for sampler, mode in [*((name, "sample") for name in SAMPLERS), ("auto", "exact")]:
+        planner = InformationGain(form, 3, mode=mode, sampler=sampler, normalise=True)
+        result = planner.score(
+            model, pf.state, given, weights=pf.weights(), generator=torch.Generator()
+        )
+        np.testing.assert_allclose(utilities_of(result).numpy(), expected, rtol=1e-9, atol=1e-12)
