@@ -77,6 +77,7 @@ class ScoringInputs:
         generator: the source of randomness (on the state's device), or ``None``.
         travel_cost: ``[A]`` path lengths in cells from the robot (``inf``: unreachable), or
             ``None``.
+        visited: ``[A]`` bool, the candidates observed so far, or ``None`` (not said).
     """
 
     model: SpatialConceptModel
@@ -85,6 +86,7 @@ class ScoringInputs:
     weights: Tensor
     generator: torch.Generator | None
     travel_cost: Tensor | None
+    visited: Tensor | None = None
 
     @property
     def num_candidates(self) -> int:
@@ -120,6 +122,7 @@ class Planner(ABC):
         weights: Tensor | None = None,
         generator: torch.Generator | None = None,
         travel_cost: Tensor | Any | None = None,
+        visited: Tensor | Any | None = None,
     ) -> Scores:
         """The :class:`Scores` of the candidates: utilities ``[A]`` (larger is better) and the
         information gain ``[A]`` where the planner computes one.
@@ -137,12 +140,14 @@ class Planner(ABC):
                 it; the exact and deterministic ones do not).
             travel_cost: ``[A]`` travel costs (A* path lengths in cells, ``inf`` if
                 unreachable), for the planners that use it.
+            visited: ``[A]`` bool, the candidates observed so far (EPIG's targets, the
+                farthest-first baseline).
 
         Raises:
             ValueError: naming the problem, for an empty candidate set, a name the model lacks,
                 a batch of the wrong event shape, non-finite values, or bad weights or costs.
         """
-        inputs = validate(model, state, candidates, weights, generator, travel_cost)
+        inputs = validate(model, state, candidates, weights, generator, travel_cost, visited)
         scores = self.evaluate(inputs)
         A = inputs.num_candidates
         for what, value in (
@@ -215,6 +220,7 @@ def validate(
     weights: Tensor | None,
     generator: torch.Generator | None,
     travel_cost: Tensor | Any | None,
+    visited: Tensor | Any | None = None,
 ) -> ScoringInputs:
     """Check and convert the inputs of :meth:`Planner.score` (``ValueError`` naming the issue)."""
     device, dtype = state.n_ci.device, state.n_ci.dtype
@@ -271,7 +277,15 @@ def validate(
             raise ValueError("travel_cost must be >= 0 (inf for unreachable), without NaN")
     if generator is not None and generator.device.type != device.type:
         raise ValueError(f"generator is on {generator.device}, the particles on {device}")
-    return ScoringInputs(model, state, converted, w, generator, cost)
+    seen = None
+    if visited is not None:
+        seen = torch.as_tensor(visited, device=device)
+        if seen.dtype != torch.bool or seen.shape != (size,):
+            raise ValueError(
+                f"visited must be a bool tensor [A] = [{size}], got {seen.dtype} "
+                f"{tuple(seen.shape)}"
+            )
+    return ScoringInputs(model, state, converted, w, generator, cost, seen)
 
 
 def _check_event(component: Component, row: Tensor, name: str) -> None:

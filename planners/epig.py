@@ -1,0 +1,632 @@
+"""``epig``: the expected predictive information gain (Bickford Smith, Kirsch, Farquhar, Gal,
+Foster and Rainforth, "Prediction-oriented Bayesian active learning", AISTATS 2023).
+
+For candidate ``a`` (given modalities ``x_a``, the position) and a target ``t`` (``x_t``),
+the sampled modalities heard there (the words, ``S_a`` and ``S_t``) have under the particles
+(weights ``w_r``) the joint predictive
+
+    P(S_a, S_t) = Σ_r w_r p_r(S_a | x_a) p_r(S_t | x_t; x_a, S_a),
+
+where ``p_r(S_a | x_a)`` is particle ``r``'s predictive at ``x_a`` (the line after Eq. p_Xa)
+and ``p_r(S_t | x_t; x_a, S_a)`` its predictive at ``x_t`` after the one-step
+Rao-Blackwellised update with ``(x_a, S_a)``: the new observation goes to every cell ``(l, k)``
+with its posterior ``p_r(l, k | x_a, S_a)`` (Eq. qn) and the target's predictive is taken under
+each updated state,
+
+    p_r(S_t | x_t; x_a, S_a) = Σ_{l,k} p_r(l, k | x_a, S_a) p(S_t | x_t, Z^r + (x_a, S_a) at l, k).
+
+So within one particle, two candidates of one unvisited room share the new concept: the answer
+at one tells the other, even when every particle predicts the room alike (where the mutual
+information between the particle and the words, the IG's ``conditional`` form, is near 0).
+The utility is the mutual information of the words, averaged over the targets ``t ∈ T``:
+
+    EPIG(a) = (1/|T|) Σ_t I(S_a; S_t) = (1/|T|) Σ_t Σ_{s_a,s_t} P log [P(s_a, s_t) / P(s_a) P(s_t)]
+
+in nats. The words are invariant to relabelling the concepts, so EPIG is too. Targets
+(``targets=``): every unvisited candidate (default; all of them when every candidate has been
+visited or the caller does not say), ``"all"`` candidates, or a user-given mapping of the given
+modalities to ``[T, *event]``; ``max_targets`` keeps a fixed random subset (seeded by
+``target_seed``, the same for every decision with the same targets).
+
+How it is computed. Particles with equal states (copies after resampling) are merged, their
+weights summed: ``D <= R`` distinct particles. In the units of
+:mod:`spcoae_torch.planners.tables` (``m`` the slot the sampled modalities hang from, ``o`` the
+other index: ``(m, o) = (l, k)`` for words on ``C``), the update at cell ``(m*, o*)`` changes
+only row ``m*`` and column ``o*`` of the target's terms (the prior over ``(C, i)`` up to a
+constant, the given modalities' slot ``m*`` or ``o*``, the sampled modalities' slot ``m*``).
+With ``Λ_t[m, o] = log p(C, i | Z^r) + log p(x_t | ·)`` before the update, ``κ`` the prior's
+change, ``ΔU``/``ΔO`` the change of the given log predictives at ``x_t`` of slot ``m*``/``o*``
+once ``x_a`` is added, the target's log weight of unit ``m`` is
+
+    G[m] = logaddexp(LSE_{o≠o*} Λ_t[m, o],  Λ_t[m, o*] + κ[m, o*] + ΔO)            (m ≠ m*)
+    G[m*] = ΔU + logaddexp(LSE_{o≠o*} (Λ_t[m*, o] + κ[m*, o]),  Λ_t[m*, o*] + κ[m*, o*] + ΔO)
+
+(no subtraction of probabilities), ``π'_t = softmax(G)`` does not depend on ``S_a``, and
+
+    p_r(s_t | x_t; cell, s_a) = Σ_{m≠m*} π'_t[m] p(s_t | m, Z^r) + π'_t[m*] p(s_t | m* ∪ s_a, Z^r).
+
+A *triple* ``n = (a, r, cell)`` has mass ``μ_n = w_r p_r(cell | x_a)``; triples with
+``μ_n < prune`` are left out (the kept mass is renormalised per candidate; it changes ``P``
+by at most the mass left out, ``< prune · D L K``; ``prune=0`` keeps all).
+
+- ``mode="exact"`` (a finite support of ``V`` values for the sampled modalities: the
+  vocabulary, ``V = G``, for one-word utterances) sums over ``s_a`` and ``s_t``:
+  ``P[a, t, s_a, s_t] = Σ_n μ_n p(s_a | m*_n) [Q_n(t, s_t) + π'_{n,t}[m*] p(s_t | m*_n ∪ s_a)]``
+  with ``Q_n(t, s_t) = Σ_{m≠m*} π'_{n,t}[m] p(s_t | m)``. Cost
+  ``O(A D L K + N T (L + K) + N T M V + N T V²)`` for ``N <= A D L K`` kept triples, ``T``
+  targets (the first term is the cell posteriors, the second the ``G`` of every triple and
+  target, the last two the sums over the support); memory ``O(N_c T max(M V, V²))`` per
+  chunk of candidates, chunked to ``max_elements`` (the target tables ``[T, D, L, K]`` are
+  held whole).
+- ``mode="sample"`` (multiword sentences, no finite support): for every candidate, ``J`` draws
+  per distinct particle (weight ``w_r / J``) of the cell and ``S_a ~ p_r(·, · | x_a)``
+  (through ``Component.sample``), one target ``t`` drawn uniformly, and
+  ``S_t ~ p_r(S_t | x_t; cell, S_a)`` (the unit from ``π'_t``, then ``Component.sample`` of
+  the updated slot). Each draw adds ``log P(s_a, s_t) − log P(s_a) − log P(s_t)`` with the
+  three mixtures summed exactly over the kept triples: ``P(s_t) = Σ_n μ_n [Q_n(t, s_t) +
+  π'_{n,t}[m*] p(s_t | m*_n)]`` (the second answer's marginal is the slot's predictive, by
+  exchangeability), so the estimate is unbiased given the particles. Cost
+  ``O(N T (L + K) + A D J (N_a M + U E))`` with ``N_a`` kept triples per candidate, ``U``
+  distinct units, ``E`` the elements of one pseudo-observation (``G`` for a bag of words).
+- ``mode="auto"`` (default): exact when there is a finite support of at most ``max_support``
+  values, else sample.
+
+``A`` candidates, ``T`` targets, ``R`` particles (``D`` distinct), ``J`` draws per particle
+(sample mode), ``L``/``K`` slots (``M`` units), ``G`` vocabulary. The sampled modalities must
+all hang from one index (``C``, as the words, or ``i``): ``ValueError`` otherwise.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass
+
+import torch
+from torch import Tensor
+
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.models.base import Component, Stats, unique_rows
+from spcoae_torch.planners.base import MAX_ELEMENTS, Planner, Scores, ScoringInputs
+from spcoae_torch.planners.registry import option, register_planner
+from spcoae_torch.planners.tables import PseudoObservationTables, softmax
+from spcoae_torch.rng import categorical
+
+MODES: tuple[str, ...] = ("auto", "exact", "sample")
+TARGETS: tuple[str, ...] = ("unvisited", "all")
+
+
+def distinct_particles(
+    model: SpatialConceptModel, state: ParticleState, weights: Tensor
+) -> tuple[ParticleState, Tensor]:
+    """The ``D`` distinct particles and their summed weights ``[D]``.
+
+    Two particles are equal when their counts ``t_lk`` and, for every component, the distinct
+    slot (``Component.unique_slots``) of each of their slots are.
+    """
+    keys = [state.n_ci.flatten(1)]
+    for c in model.components:
+        _, inverse = c.unique_slots(state.stats[c.name])
+        keys.append(inverse.to(state.n_ci.dtype))
+    inverse, first = unique_rows(torch.cat(keys, 1))
+    summed = torch.zeros(first.shape[0], device=weights.device, dtype=weights.dtype)
+    return state.select(first), summed.index_add_(0, inverse, weights)
+
+
+def _flat_batch(stats: Stats, batch: int) -> Stats:
+    """Statistics ``[*B, R, S, ...]`` (``update``'s output, ``batch = len(B) + 1`` leading
+    dims) as ``prod(B) R`` particles ``[N, S, ...]``."""
+    return {key: t.flatten(0, batch - 1) for key, t in stats.items()}
+
+
+def _updated_log_predictive(
+    component: Component, unique: Stats, x_new: Tensor, x_at: Tensor
+) -> Tensor:
+    """``log p(x_at[t] | slot u ∪ x_new[a]) − log p(x_at[t] | slot u)`` for every distinct slot
+    ``u`` (``unique``: ``U`` one-slot particles): ``x_new [A, *event]``, ``x_at [T, *event]``
+    -> ``[T, A, U]``."""
+    U = next(iter(unique.values())).shape[0]
+    A = x_new.shape[0]
+    zeros = torch.zeros(A, U, dtype=torch.long, device=x_new.device)
+    updated = component.update(unique, x_new.unsqueeze(1), zeros)  # [A, U, 1, ...]
+    event = x_at.shape[1:]
+    after = component.log_predictive(_flat_batch(updated, 2), x_at.reshape(-1, 1, *event))
+    before = component.log_predictive(unique, x_at.reshape(-1, 1, *event))  # [T, U, 1]
+    return after[..., 0].reshape(-1, A, U) - before[..., 0].unsqueeze(1)
+
+
+class ExpectedPredictiveInformationGain(Planner):
+    """EPIG of each candidate (module docstring), nats averaged over the targets.
+
+    Args:
+        mode: ``"auto"`` (default: exact when the sampled modalities have a finite support of
+            at most ``max_support`` values), ``"exact"`` or ``"sample"``.
+        num_pseudo: ``J``, draws per distinct particle and candidate (sample mode).
+        targets: ``"unvisited"`` (default: the candidates not visited, ``inputs.visited``),
+            ``"all"`` candidates, or a mapping of the given modalities' names to ``[T,
+            *event]`` target values.
+        max_targets: score against a fixed random subset of this many targets (``None``: all).
+        target_seed: the seed of that subset.
+        prune: leave out the (candidate, particle, cell) triples of mass below this.
+        max_support: the largest joint support enumerated.
+        max_elements: bound on the elements of the chunked intermediate tensors.
+    """
+
+    name = "epig"
+
+    def __init__(
+        self,
+        mode: str = "auto",
+        num_pseudo: int = 10,
+        *,
+        targets: str | Mapping[str, Tensor] = "unvisited",
+        max_targets: int | None = None,
+        target_seed: int = 0,
+        prune: float = 1e-12,
+        max_support: int = 4096,
+        max_elements: int = MAX_ELEMENTS,
+    ) -> None:
+        if mode not in MODES:
+            raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+        _check_int(num_pseudo, "num_pseudo (J)", 1)
+        if isinstance(targets, str):
+            if targets not in TARGETS:
+                raise ValueError(
+                    f"targets must be one of {TARGETS} or a mapping of the given modalities "
+                    f"to [T, *event] values, got {targets!r}"
+                )
+        elif not isinstance(targets, Mapping) or not targets:
+            raise ValueError(f"targets must be one of {TARGETS} or a non-empty mapping")
+        if max_targets is not None:
+            _check_int(max_targets, "max_targets", 1)
+        _check_int(target_seed, "target_seed", 0)
+        if not (isinstance(prune, int | float) and 0 <= prune < 1):
+            raise ValueError(f"prune must be a number in [0, 1), got {prune!r}")
+        _check_int(max_support, "max_support", 1)
+        _check_int(max_elements, "max_elements", 1)
+        self.mode, self.num_pseudo, self.targets = mode, num_pseudo, targets
+        self.max_targets, self.target_seed, self.prune = max_targets, target_seed, float(prune)
+        self.max_support, self.max_elements = max_support, max_elements
+
+    def __repr__(self) -> str:
+        targets = self.targets if isinstance(self.targets, str) else "given"
+        return (
+            f"ExpectedPredictiveInformationGain(mode={self.mode!r}, num_pseudo="
+            f"{self.num_pseudo}, targets={targets!r}, max_targets={self.max_targets})"
+        )
+
+    def target_values(self, inputs: ScoringInputs) -> dict[str, Tensor]:
+        """The targets' given values ``[T, *event]`` (the subset, if ``max_targets``)."""
+        if isinstance(self.targets, str):
+            chosen = torch.ones(inputs.num_candidates, dtype=torch.bool)
+            if self.targets == "unvisited" and inputs.visited is not None:
+                unvisited = ~inputs.visited.cpu()
+                chosen = unvisited if bool(unvisited.any()) else chosen
+            index = chosen.nonzero().flatten().to(inputs.weights.device)
+            values = {name: x[index] for name, x in inputs.candidates.items()}
+        else:
+            values = _check_targets(self.targets, inputs)
+        T = next(iter(values.values())).shape[0]
+        if self.max_targets is not None and T > self.max_targets:
+            generator = torch.Generator().manual_seed(self.target_seed)
+            keep = torch.randperm(T, generator=generator)[: self.max_targets].sort().values
+            keep = keep.to(inputs.weights.device)
+            values = {name: x[keep] for name, x in values.items()}
+        return values
+
+    def evaluate(self, inputs: ScoringInputs) -> Scores:
+        """``EPIG(a)`` as both the utilities and the information gain: ``[A]``."""
+        problem = EPIGProblem(inputs, self.target_values(inputs), self)
+        support = problem.tables.support(self.max_support)
+        if self.mode == "exact" or (self.mode == "auto" and support is not None):
+            if support is None:
+                names = [c.name for c in problem.tables.sampled]
+                raise ValueError(
+                    f"exact mode needs a finite support of at most {self.max_support} values "
+                    f"for the sampled modalities {names} (a bag of words has one for "
+                    "one-word pseudo-utterances); use mode='sample'"
+                )
+            out = problem.exact(*support)
+        else:
+            out = problem.sample(inputs.require_generator("sampling EPIG"), self.num_pseudo)
+        return Scores(out, out)
+
+
+def _check_int(value: object, name: str, low: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"{name} must be an int >= {low}, got {value!r}")
+
+
+def _check_targets(targets: Mapping[str, Tensor], inputs: ScoringInputs) -> dict[str, Tensor]:
+    """User-given targets as the candidates' dtype and device (``ValueError`` naming a bad
+    name, shape or value)."""
+    if set(targets) != set(inputs.candidates):
+        raise ValueError(
+            f"targets name {sorted(targets)}, the candidates {sorted(inputs.candidates)}: "
+            "give every given modality and nothing else"
+        )
+    values, size = {}, None
+    for name, value in targets.items():
+        like = inputs.candidates[name]
+        x = torch.as_tensor(value, device=like.device, dtype=like.dtype)
+        if x.dim() != like.dim() or x.shape[1:] != like.shape[1:] or x.shape[0] == 0:
+            raise ValueError(
+                f"targets[{name!r}] must be [T, {', '.join(map(str, like.shape[1:]))}] with "
+                f"T >= 1, got {tuple(x.shape)}"
+            )
+        if not bool(torch.isfinite(x).all()):
+            raise ValueError(f"targets[{name!r}] has non-finite values")
+        if size is not None and x.shape[0] != size:
+            raise ValueError(f"target batches differ in size: {size} and {x.shape[0]}")
+        values[name], size = x, x.shape[0]
+    return values
+
+
+@dataclass(frozen=True)
+class Triples:
+    """The kept (candidate, particle, cell) triples of a chunk of candidates, grouped by
+    candidate.
+
+    Attributes:
+        a, d, m, o: ``[N]`` the candidate (within the chunk), particle, unit and other index.
+        log_mass: ``[N]`` ``log μ_n``, renormalised over each candidate's kept triples.
+        G: ``[N, T, M]`` the target's log unit weights after the update (module docstring).
+        units: ``[N, M]`` the distinct unit of each of the particle's units.
+    """
+
+    a: Tensor
+    d: Tensor
+    m: Tensor
+    o: Tensor
+    log_mass: Tensor
+    G: Tensor
+    units: Tensor
+
+    def padded(self, values: Tensor, size: int) -> Tensor:
+        """``values [N, *rest]`` as ``[size, n_max, *rest]`` per candidate (zeros after)."""
+        counts = torch.bincount(self.a, minlength=size)
+        start = torch.cumsum(counts, 0) - counts
+        slot = torch.arange(self.a.shape[0], device=self.a.device) - start[self.a]
+        n_max = int(counts.max()) if counts.numel() else 0
+        out = values.new_zeros(size, n_max, *values.shape[1:])
+        out[self.a, slot] = values
+        return out
+
+
+class EPIGProblem:
+    """One decision of :class:`ExpectedPredictiveInformationGain`: the particles merged, the
+    tables of the candidates and targets that every mode shares."""
+
+    def __init__(
+        self,
+        inputs: ScoringInputs,
+        targets: dict[str, Tensor],
+        planner: ExpectedPredictiveInformationGain,
+    ) -> None:
+        self.inputs, self.targets, self.planner = inputs, targets, planner
+        model = inputs.model
+        self.state, self.weights = distinct_particles(model, inputs.state, inputs.weights)
+        tables = PseudoObservationTables(model, self.state, list(inputs.candidates))
+        self.tables, self.units = tables, tables.units
+        if self.units.name not in ("C", "i"):
+            raise ValueError(
+                "EPIG needs the sampled modalities on one latent index; "
+                f"{[(c.name, c.attach) for c in tables.sampled]} are on {self.units.name!r}"
+            )
+        self.D, self.M, self.O = self.state.num_particles, self.units.M, self.units.O
+        self.T = next(iter(targets.values())).shape[0]
+        self.kappa = self._prior_change()  # [D, M O, M, O]
+        lam_t = self._log_terms(targets)  # Λ_t: [T, D, M, O]
+        self.lam_by_o = lam_t.permute(1, 3, 0, 2).contiguous()  # [D, O, T, M]
+        self.lam_by_m = lam_t.permute(1, 2, 0, 3).contiguous()  # [D, M, T, O]
+        # LSE_{o ≠ o*} Λ_t[m, o]: [D, O*, T, M]
+        self.rest_by_o = self._leave_one_out(lam_t).permute(1, 3, 0, 2).contiguous()
+
+    # -- shared tables ----------------------------------------------------------------------------
+    def _log_terms(self, values: dict[str, Tensor]) -> Tensor:
+        """``Λ[x, d, m, o] = log p(C, i | Z^d) + Σ_given log p(x | ·)``: ``[X, D, M, O]``."""
+        X = next(iter(values.values())).shape[0]
+        on_c, on_i = self.tables.given_terms(values)
+        return self.units.split(self.tables.log_terms(on_c, on_i, X))
+
+    def _prior_change(self) -> Tensor:
+        """``κ[d, c, m, o]``: the change of ``log p(C=m, i=o | Z^d)`` once an observation is in
+        cell ``c = m* O + o*``, less its value off row ``m*`` and column ``o*`` (a constant,
+        which cancels in the target's softmax): ``[D, M O, M, O]``, zero off the cross."""
+        M, O, prior = self.M, self.O, self.inputs.model.prior
+        cell = torch.arange(M * O, device=self.tables.device)
+        m_star, o_star = cell // O, cell % O
+        lk = self.units.lk_index(m_star, o_star)
+        n_ci = self.state.n_ci
+        added = prior.cells(lk // self.tables.K, lk % self.tables.K, n_ci.dtype)  # [C, L, K]
+        change = prior.log_prob(n_ci[:, None] + added) - prior.log_prob(n_ci)[:, None]
+        change = self.units.split(change)  # [D, C, M, O]
+        m_grid = torch.arange(M, device=cell.device)
+        o_grid = torch.arange(O, device=cell.device)
+        cross = (m_grid[None, :, None] == m_star[:, None, None]) | (
+            o_grid[None, None, :] == o_star[:, None, None]
+        )  # [C, M, O]
+        if bool((~cross).any()):
+            off = torch.where(cross, torch.nan, change)
+            constant = off.flatten(2).nanmean(-1)  # [D, C]
+            spread = (off - constant[..., None, None]).abs().nan_to_num(nan=0.0).amax()
+            if float(spread) > 1e-9 * (1 + float(constant.abs().max())):
+                raise ValueError(
+                    "EPIG's update assumes the prior over (C, i) changes only in the row and "
+                    "column of the new cell (up to a constant); this prior does not"
+                )
+            change = change - constant[..., None, None]
+        return torch.where(cross, change, torch.zeros_like(change))
+
+    def _leave_one_out(self, lam: Tensor) -> Tensor:
+        """``LSE_{o ≠ o*} lam[..., m, o]`` for every ``o*``: ``[..., M, O]`` -> ``[..., M, O]``."""
+        O = self.O
+        off = torch.full((O, O), 0.0, device=lam.device, dtype=lam.dtype)
+        off.fill_diagonal_(-torch.inf)
+        return torch.logsumexp(lam.unsqueeze(-2) + off, -1)
+
+    def _given_change(self, chunk: dict[str, Tensor], side: str) -> list[tuple[Tensor, Tensor]]:
+        """For each given component on ``side`` (``"m"``: the units' index, ``"o"``: the
+        other): its change at the targets ``[T, A_c, U_g]`` and its distinct slots ``[D, S]``."""
+        out = []
+        for c in self.tables.given:
+            on_m = c.attach == self.units.name
+            if on_m != (side == "m"):
+                continue
+            slots = self.tables.slots[c.name]
+            change = _updated_log_predictive(c, slots.unique, chunk[c.name], self.targets[c.name])
+            out.append((change, slots.inverse))
+        return out
+
+    # -- triples -----------------------------------------------------------------------------------
+    def chunks(self, extra: int = 0) -> list[tuple[int, int, Tensor, Tensor]]:
+        """``(a0, a1, log p_d(cell | x_a) [A_c, D, M O], kept [A_c, D, M O])`` per chunk of
+        candidates whose kept triples (``w_d p_d(cell | x_a) >= prune``) fit ``max_elements``
+        with ``T max(M, O)`` elements (and ``extra``) each, at least one candidate a chunk."""
+        A, budget = self.inputs.num_candidates, self.planner.max_elements
+        log_w = self.weights.log()[:, None]
+        step = max(1, min(A, budget // max(1, self.D * self.units.logit_width)))
+        logs = []
+        for a0 in range(0, A, step):
+            chunk = {name: x[a0 : a0 + step] for name, x in self.inputs.candidates.items()}
+            lam = self._log_terms(chunk).flatten(-2)  # [A_c, D, C]
+            logs.append(lam - torch.logsumexp(lam, -1, keepdim=True))
+        log_post = torch.cat(logs)
+        kept = (log_post + log_w).exp() >= self.planner.prune
+        width = self.T * max(self.M, self.O) + extra
+        counts = kept.flatten(1).sum(-1).tolist()
+        out, a0 = [], 0
+        while a0 < A:
+            a1, total = a0 + 1, counts[a0] * width
+            while a1 < A and total + counts[a1] * width <= budget:
+                total += counts[a1] * width
+                a1 += 1
+            out.append((a0, a1, log_post[a0:a1], kept[a0:a1]))
+            a0 = a1
+        return out
+
+    def triples(self, a0: int, a1: int, log_post: Tensor, kept: Tensor) -> Triples:
+        """The kept triples of candidates ``a0:a1`` with their target unit weights ``G``."""
+        O = self.O
+        a, d, c = kept.nonzero(as_tuple=True)
+        mass = log_post[a, d, c] + self.weights.log()[d]
+        log_total = torch.full((a1 - a0,), -torch.inf, dtype=mass.dtype, device=mass.device)
+        log_total = log_total.scatter_reduce(0, a, mass, reduce="amax")
+        shift = log_total[a]
+        total = torch.zeros_like(log_total).index_add_(0, a, (mass - shift).exp())
+        log_mass = mass - (total.log()[a] + shift)
+        m, o = c // O, c % O
+        chunk = {name: x[a0:a1] for name, x in self.inputs.candidates.items()}
+        kappa = self.kappa[d, c]  # [N, M, O]
+        col = self.lam_by_o[d, o] + kappa.transpose(1, 2)[torch.arange(d.shape[0]), o][:, None]
+        for change, inverse in self._given_change(chunk, "o"):
+            col = col + change.permute(1, 2, 0)[a, inverse[d, o]].unsqueeze(-1)
+        # col = Λ_t[m, o*] + κ[m, o*] + ΔO: [N, T, M]
+        row = self.lam_by_m[d, m] + kappa[torch.arange(d.shape[0]), m][:, None]  # [N, T, O]
+        row = row.masked_fill(
+            torch.arange(O, device=o.device)[None, None, :] == o[:, None, None], -torch.inf
+        )
+        G = torch.logaddexp(self.rest_by_o[d, o], col)  # [N, T, M]
+        m_index = m[:, None, None].expand(-1, self.T, 1)
+        own = torch.logaddexp(torch.logsumexp(row, -1), col.gather(-1, m_index)[..., 0])
+        for change, inverse in self._given_change(chunk, "m"):
+            own = own + change.permute(1, 2, 0)[a, inverse[d, m]]
+        G = G.scatter(-1, m_index, own.unsqueeze(-1))
+        units = self.tables.unit_inverse[d]  # [N, M]
+        return Triples(a, d, m, o, log_mass, G, units)
+
+    # -- the modes ---------------------------------------------------------------------------------
+    def exact(self, values: dict[str, Tensor], V: int) -> Tensor:
+        """EPIG by the sums over the support ``values [V, *event]`` of ``S_a`` and ``S_t``."""
+        tables = self.tables
+        log_lik = tables.unit_log_likelihood(values, V)  # log p(v | u): [V, U]
+        updated = self._updated_units(values, values)  # log p(v_t | u ∪ v_a): [V_t, V_a, U]
+        A = self.inputs.num_candidates
+        out = torch.empty(A, device=tables.device, dtype=tables.dtype)
+        for a0, a1, log_post, kept in self.chunks():
+            t = self.triples(a0, a1, log_post, kept)
+            pi = softmax(t.G)  # π' [N, T, M]
+            own = pi.gather(-1, t.m[:, None, None].expand(-1, self.T, 1))[..., 0]  # [N, T]
+            others = pi.scatter(-1, t.m[:, None, None].expand(-1, self.T, 1), 0.0)
+            q = torch.bmm(others, log_lik.T[t.units].exp())  # Q_n(t, v_t): [N, T, V]
+            u_star = t.units.gather(1, t.m[:, None])[:, 0]  # [N]
+            alpha = (t.log_mass[:, None] + log_lik[:, u_star].T).exp()  # μ p(v_a | m*): [N, V]
+            after = updated[:, :, u_star].permute(2, 1, 0).exp()  # p(v_t | m* ∪ v_a) [N, V, V]
+            size = a1 - a0
+            alpha_p = t.padded(alpha, size).transpose(1, 2)  # [A_c, V, n]
+            joint = torch.bmm(alpha_p, t.padded(q, size).flatten(2))  # [A_c, V_a, T V_t]
+            joint = joint.reshape(size, V, self.T, V).permute(0, 2, 1, 3)
+            second = torch.bmm(
+                t.padded(own, size).transpose(1, 2),
+                t.padded(alpha[:, :, None] * after, size).flatten(2),
+            )  # [A_c, T, V_a V_t]
+            joint = joint + second.reshape(size, self.T, V, V)
+            out[a0:a1] = _mutual_information(joint).mean(-1)
+        return out
+
+    def _updated_units(self, new: dict[str, Tensor], at: dict[str, Tensor]) -> Tensor:
+        """``log p(at[t] | u ∪ new[a])`` for every distinct unit ``u``: ``[T, A, U]``."""
+        tables = self.tables
+        per_component = {}
+        for c in tables.sampled:
+            unique = tables.slots[c.name].unique
+            change = _updated_log_predictive(c, unique, new[c.name], at[c.name])  # [T, A, U_c]
+            base = c.log_predictive(unique, at[c.name].unsqueeze(1))[..., 0]  # [T, U_c]
+            per_component[c.name] = (change + base[:, None]).flatten(0, 1)
+        T, A = next(iter(at.values())).shape[0], next(iter(new.values())).shape[0]
+        return tables.unit_sum(per_component, T * A).reshape(T, A, tables.U)
+
+    def sample(self, generator: torch.Generator, J: int) -> Tensor:
+        """EPIG by ``J`` draws of ``(cell, S_a, t, S_t)`` per candidate and distinct particle."""
+        tables, D, O = self.tables, self.D, self.O
+        A = self.inputs.num_candidates
+        out = torch.empty(A, device=tables.device, dtype=tables.dtype)
+        for a0, a1, log_post, kept in self.chunks(extra=J * D * self.M):
+            t = self.triples(a0, a1, log_post, kept)
+            size = a1 - a0
+            lookup = torch.full(kept.shape, -1, dtype=torch.long, device=kept.device)
+            lookup[kept] = torch.arange(t.a.shape[0], device=kept.device)
+            # the draws n = (a, j, d), weight w_d / J: the cell, the target, then S_a
+            cell = categorical(log_post, generator, J).permute(0, 2, 1)  # [A_c, J, D]
+            target = torch.randint(self.T, cell.shape, generator=generator, device=cell.device)
+            s_a = {
+                c.name: c.sample(
+                    self.state.stats[c.name], tables.unit_to_slot(cell // O, c), generator
+                ).flatten(0, 2)
+                for c in tables.sampled
+            }  # [N_s, *event]
+            rows = torch.arange(D, device=cell.device).expand(cell.shape).flatten()
+            a_of = torch.arange(size, device=cell.device)[:, None, None].expand(cell.shape)
+            a_of, target, cell = a_of.flatten(), target.flatten(), cell.flatten()
+            n = lookup[a_of, rows, cell]  # the draw's triple (-1: pruned, weight 0)
+            G = t.G[n.clamp(min=0), target]  # [N_s, M]
+            unit = categorical(G, generator)  # the target's unit, from π'_t
+            s_t = self._second(rows, cell // O, unit, s_a, generator)
+            weight = self.weights[rows] * (n >= 0) / J
+            out[a0:a1] = self._draw_terms(t, a_of, target, s_a, s_t, weight, size)
+        return out
+
+    def _second(
+        self,
+        rows: Tensor,
+        m_star: Tensor,
+        unit: Tensor,
+        s_a: dict[str, Tensor],
+        generator: torch.Generator,
+    ) -> dict[str, Tensor]:
+        """``S_t`` from unit ``unit`` of particle ``rows`` once ``s_a`` is in unit ``m_star``
+        (``Component.update``, then ``Component.sample``): ``[N_s, *event]``."""
+        stats, slot = self.state.select(rows).stats, self.tables.unit_to_slot
+        return {
+            c.name: c.sample(
+                c.update(stats[c.name], s_a[c.name], slot(m_star, c)), slot(unit, c), generator
+            )
+            for c in self.tables.sampled
+        }
+
+    def _draw_terms(
+        self,
+        t: Triples,
+        a_of: Tensor,
+        target: Tensor,
+        s_a: dict[str, Tensor],
+        s_t: dict[str, Tensor],
+        weight: Tensor,
+        size: int,
+    ) -> Tensor:
+        """``Σ_draws weight [log P(s_a, s_t) − log P(s_a) − log P(s_t)]`` per candidate
+        ``[A_c]``, the three mixtures summed over each candidate's kept triples."""
+        tables = self.tables
+        N_s = a_of.shape[0]
+        lik_a = tables.unit_log_likelihood(s_a, N_s)  # log p(s_a | u): [N_s, U]
+        lik_t = tables.unit_log_likelihood(s_t, N_s)  # log p(s_t | u): [N_s, U]
+        per_component = {}
+        for c in tables.sampled:
+            unique = tables.slots[c.name].unique
+            U_c = next(iter(unique.values())).shape[0]
+            zeros = torch.zeros(N_s, U_c, dtype=torch.long, device=a_of.device)
+            updated = _flat_batch(c.update(unique, s_a[c.name].unsqueeze(1), zeros), 2)
+            x = s_t[c.name].repeat_interleave(U_c, 0)  # [N_s U_c, *event]
+            per_component[c.name] = c.log_predictive(updated, x)[:, 0].reshape(N_s, U_c)
+        lik_after = tables.unit_sum(per_component, N_s)  # log p(s_t | u ∪ s_a): [N_s, U]
+        # each draw against the kept triples of its candidate
+        tri = t.padded(torch.arange(t.a.shape[0], device=a_of.device), size)[a_of]
+        valid = t.padded(torch.ones_like(t.a, dtype=torch.bool), size)[a_of]  # [N_s, n_max]
+        log_mass = t.log_mass[tri].masked_fill(~valid, -torch.inf)
+        m_star = t.m[tri]
+        u_star = t.units[tri].gather(-1, m_star.unsqueeze(-1))[..., 0]  # [N_s, n_max]
+        pi = softmax(t.G[tri, target[:, None]])  # π'_{n, t}: [N_s, n_max, M]
+        own = pi.gather(-1, m_star.unsqueeze(-1))[..., 0]
+        others = pi.scatter(-1, m_star.unsqueeze(-1), 0.0)
+        units = t.units[tri]  # [N_s, n_max, M]
+        at_units = lik_t.gather(1, units.flatten(1)).reshape(units.shape).exp()
+        q = (others * at_units).sum(-1)  # Q_n(t, s_t)
+        p_a = lik_a.gather(1, u_star)  # log p(s_a | m*)
+        base_t, after_t = lik_t.gather(1, u_star).exp(), lik_after.gather(1, u_star).exp()
+        log_joint = torch.logsumexp(log_mass + p_a + (q + own * after_t).log(), -1)
+        log_first = torch.logsumexp(log_mass + p_a, -1)
+        log_second = torch.logsumexp(log_mass + (q + own * base_t).log(), -1)
+        term = (log_joint - log_first - log_second) * weight
+        total = torch.zeros(size, device=a_of.device, dtype=term.dtype)
+        return total.index_add_(0, a_of, torch.where(weight > 0, term, torch.zeros_like(term)))
+
+
+def _mutual_information(joint: Tensor) -> Tensor:
+    """``I(S_a; S_t)`` of the unnormalised joint ``[*B, V_a, V_t]`` per row: ``[*B]``."""
+    joint = joint / joint.sum((-2, -1), keepdim=True)
+    first, second = joint.sum(-1), joint.sum(-2)
+
+    def entropy(p: Tensor, dims: tuple[int, ...]) -> Tensor:
+        return -torch.xlogy(p, p).sum(dims)
+
+    return entropy(first, (-1,)) + entropy(second, (-1,)) - entropy(joint, (-2, -1))
+
+
+@dataclass(frozen=True)
+class EPIGOptions:
+    """The options of ``epig`` (``epig-cost`` adds ``eta``)."""
+
+    mode: str = option(
+        "auto",
+        "exact (sums over the finite support), sample (J draws per particle), auto (exact "
+        "when there is a support)",
+        flag="epig-mode",
+        spec="mode",
+        choices=MODES,
+    )
+    num_pseudo: int = option(
+        10, "pseudo-observations J per particle and candidate", flag="pseudo", spec="J"
+    )
+    targets: str = option(
+        "unvisited",
+        "the targets t: the unvisited candidates or all of them",
+        flag="epig-targets",
+        spec="targets",
+        choices=TARGETS,
+    )
+    max_targets: int | None = option(
+        None,
+        "a fixed random subset of this many targets (None: all)",
+        flag="epig-max-targets",
+        spec="max_targets",
+    )
+    prune: float = option(
+        1e-12,
+        "leave out (candidate, particle, cell) triples of smaller mass",
+        spec="prune",
+        cli=False,
+    )
+
+    def __post_init__(self) -> None:
+        ExpectedPredictiveInformationGain(**asdict(self))  # ValueError for a bad value
+
+
+@register_planner(
+    "epig",
+    options=EPIGOptions,
+    label="EPIG",
+    summary="expected predictive information gain about the words at the unvisited candidates",
+    order=20,
+)
+def _epig(options: EPIGOptions) -> ExpectedPredictiveInformationGain:
+    return ExpectedPredictiveInformationGain(**asdict(options))

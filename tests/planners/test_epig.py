@@ -1,0 +1,218 @@
+"""EPIG (planners/epig.py) against tests/planners/independent_epig.py (numpy/scipy only).
+
+The state is built by the project's filter and exported to plain arrays (each particle's
+assignment history, the weights, the observations); the reference enumerates every particle's
+joint predictive p_r(s_a) p_r(s_t | s_a) by appending the observation to each cell of a copy
+of the history and recomputing the target's predictive from scratch. Exact mode: rtol 1e-9,
+float64, ``prune=0``. Two states: (L, K) = (2, 3) never resampled (unequal weights) and
+(3, 2) resampled every step; m0 != 0 and a correlated V0, as in test_independent_ig.py.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from independent_epig import Hyper, epig, mutual_information
+
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.concept_prior import ConceptPrior
+from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.models.gaussian_position import GaussianPosition
+from spcoae_torch.planners import make_planner
+from spcoae_torch.planners.epig import ExpectedPredictiveInformationGain
+
+VOCABULARY = ["kitchen", "bedroom", "toilet"]
+OBSERVATIONS = [
+    {"position": [-1.0, 0.2], "words": ["kitchen"]},
+    {"position": [1.2, 0.1], "words": ["bedroom"]},
+    {"position": [-0.8, 0.5], "words": ["kitchen"]},
+    {"position": [1.0, -0.4], "words": ["toilet"]},
+]
+CANDIDATES = np.array([[-1.0, 0.1], [1.1, 0.0], [0.0, 1.0], [2.5, 2.5]])
+H = dict(alpha=1.3, gamma=0.4, beta=0.2, m0=[0.5, -0.3], kappa0=0.2, V0=[[1.2, 0.3], [0.3, 0.9]])
+NU0 = 4.5
+STATES = {
+    "L2-K3-weighted": dict(L=2, K=3, ess_threshold=1e-12),
+    "L3-K2-resampled": dict(L=3, K=2, ess_threshold=None),
+}
+
+
+def build(L: int, K: int, pseudo_length: int | str = 1) -> SpatialConceptModel:
+    return SpatialConceptModel(
+        [
+            GaussianPosition(m0=H["m0"], kappa0=H["kappa0"], V0=H["V0"], nu0=NU0),
+            BagOfWords(H["beta"], vocabulary=VOCABULARY, pseudo_length=pseudo_length),
+        ],
+        ConceptPrior(alpha=H["alpha"], gamma=H["gamma"], L=L, K=K),
+    )
+
+
+def hyper(L: int, K: int) -> Hyper:
+    return Hyper(
+        alpha=H["alpha"], gamma=H["gamma"], beta=H["beta"], m0=np.array(H["m0"]),
+        kappa0=H["kappa0"], V0=np.array(H["V0"]), nu0=NU0, L=L, K=K,
+    )  # fmt: skip
+
+
+def exported(pf: ParticleFilter, observations=OBSERVATIONS) -> dict:
+    return dict(
+        weights=pf.weights().numpy(),
+        concepts=pf.state.concepts.numpy(),
+        positions=pf.state.positions.numpy(),
+        xs=np.array([o["position"] for o in observations], dtype=float),
+        bags=np.array([[o["words"].count(v) for v in VOCABULARY] for o in observations], float),
+    )
+
+
+@pytest.fixture(scope="module", params=sorted(STATES))
+def setting(request):
+    spec = STATES[request.param]
+    model = build(spec["L"], spec["K"])
+    pf = ParticleFilter(model, 12, seed=3, dtype=torch.float64, ess_threshold=spec["ess_threshold"])
+    for observation in OBSERVATIONS:
+        pf.update(observation)
+    return request.param, model, pf, exported(pf), hyper(spec["L"], spec["K"])
+
+
+def score(planner, model, pf, **kwargs):
+    return planner.score(
+        model, pf.state, {"position": torch.as_tensor(CANDIDATES)}, weights=pf.weights(), **kwargs
+    )
+
+
+def test_the_state_is_what_it_should_test(setting):
+    name, _, pf, e, _ = setting
+    distinct = set(map(tuple, np.c_[e["concepts"], e["positions"]]))
+    assert len(distinct) > 2
+    if name == "L2-K3-weighted":
+        assert e["weights"].max() / e["weights"].min() > 2
+
+
+def test_exact_epig_equals_the_independent_reference(setting):
+    _, model, pf, e, h = setting
+    result = score(ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0), model, pf)
+    expected = epig(**e, candidates=CANDIDATES, targets=CANDIDATES, h=h)
+    np.testing.assert_allclose(result.utilities.numpy(), expected, rtol=1e-9)
+    np.testing.assert_array_equal(result.utilities.numpy(), result.information_gain.numpy())
+    assert (expected > 1e-4).all()  # every value is away from 0
+
+
+def test_the_reference_is_a_mutual_information():
+    """The reference's own sanity: independent answers give 0, a copied answer its entropy."""
+    p = np.array([0.2, 0.3, 0.5])
+    assert mutual_information(np.outer(p, p)) == pytest.approx(0.0, abs=1e-15)
+    assert mutual_information(np.diag(p)) == pytest.approx(-(p * np.log(p)).sum(), rel=1e-12)
+
+
+def test_user_given_targets_and_unvisited_targets(setting):
+    """``targets`` as a mapping scores against those points; ``"unvisited"`` against the
+    candidates not visited (``visited`` passed to ``score``)."""
+    _, model, pf, e, h = setting
+    points = np.array([[0.5, 0.5], [-2.0, 1.0]])
+    given = ExpectedPredictiveInformationGain(
+        "exact", targets={"position": torch.as_tensor(points)}, prune=0.0
+    )
+    expected = epig(**e, candidates=CANDIDATES, targets=points, h=h)
+    np.testing.assert_allclose(score(given, model, pf).utilities.numpy(), expected, rtol=1e-9)
+    visited = torch.tensor([True, False, True, False])
+    unvisited = ExpectedPredictiveInformationGain("exact", prune=0.0)
+    expected = epig(**e, candidates=CANDIDATES, targets=CANDIDATES[[1, 3]], h=h)
+    result = score(unvisited, model, pf, visited=visited).utilities.numpy()
+    np.testing.assert_allclose(result, expected, rtol=1e-9)
+
+
+def test_sampled_epig_is_centred_on_the_exact_value(setting):
+    """Sample mode (J draws of (cell, S_a, t, S_t) per particle, exact mixtures) over 16 seeds
+    at J = 100: the mean within 4 standard errors of the exact value at every candidate."""
+    _, model, pf, _, _ = setting
+    exact = score(ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0), model, pf)
+    sampler = ExpectedPredictiveInformationGain("sample", 100, targets="all", prune=0.0)
+    runs = torch.stack(
+        [
+            score(sampler, model, pf, generator=torch.Generator().manual_seed(seed)).utilities
+            for seed in range(16)
+        ]
+    )
+    z = (runs.mean(0) - exact.utilities) / (runs.std(0) / 4)
+    assert bool((z.abs() < 4).all()), z
+    assert bool((runs.std(0) > 0).all())  # it does draw
+
+
+def test_pruning_changes_the_value_by_less_than_the_mass_left_out(setting):
+    _, model, pf, _, _ = setting
+    full = score(ExpectedPredictiveInformationGain("exact", prune=0.0), model, pf).utilities
+    pruned = score(ExpectedPredictiveInformationGain("exact", prune=1e-3), model, pf).utilities
+    assert not torch.equal(full, pruned)  # something was left out
+    np.testing.assert_allclose(pruned.numpy(), full.numpy(), rtol=0.1)
+
+
+def test_the_main_effect_two_candidates_of_one_unvisited_room():
+    """Every particle alike (one observed room): the IG's between-particle mutual information
+    (``conditional``) is 0 everywhere, while EPIG of a candidate of an unvisited room about
+    the other candidate of that room is positive: within the particle both answers come from
+    the one new concept, so one tells the other. The reference agrees."""
+    model = build(3, 3)
+    pf = ParticleFilter(model, 1, seed=0, dtype=torch.float64)
+    seen = [{"position": [-1.0, 0.0], "words": ["kitchen"]}] * 2
+    for observation in seen:
+        pf.update(observation)
+    room = np.array([[3.0, 3.0], [3.3, 3.1]])
+    ig = make_planner("ig", form="conditional", mode="exact", normalise=True)
+    between = ig.score(model, pf.state, {"position": torch.as_tensor(room)}).utilities
+    np.testing.assert_allclose(between.numpy(), 0.0, atol=1e-12)
+    planner = ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0)
+    within = planner.score(model, pf.state, {"position": torch.as_tensor(room)}).utilities
+    expected = epig(**exported(pf, seen), candidates=room, targets=room, h=hyper(3, 3))
+    np.testing.assert_allclose(within.numpy(), expected, rtol=1e-9)
+    assert bool((within > 0.05).all()), within
+
+
+def test_refusals_name_the_problem():
+    with pytest.raises(ValueError, match="mode must be one of"):
+        ExpectedPredictiveInformationGain("exactly")
+    with pytest.raises(ValueError, match="num_pseudo"):
+        ExpectedPredictiveInformationGain("sample", 0)
+    with pytest.raises(ValueError, match="targets must be one of"):
+        ExpectedPredictiveInformationGain(targets="visited")
+    with pytest.raises(ValueError, match="max_targets"):
+        ExpectedPredictiveInformationGain(max_targets=0)
+    with pytest.raises(ValueError, match="prune"):
+        ExpectedPredictiveInformationGain(prune=float("nan"))
+    with pytest.raises(ValueError, match="does not take"):
+        make_planner("epig", form="paper")
+    model = build(2, 2)
+    pf = ParticleFilter(model, 4, seed=0, dtype=torch.float64)
+    pf.update(OBSERVATIONS[0])
+    xy = {"position": torch.as_tensor(CANDIDATES)}
+    bad = ExpectedPredictiveInformationGain(targets={"position": torch.zeros(2, 3)})
+    with pytest.raises(ValueError, match=r"targets\['position'\] must be \[T, 2\]"):
+        bad.score(model, pf.state, xy)
+    nan = ExpectedPredictiveInformationGain(targets={"position": torch.full((2, 2), torch.nan)})
+    with pytest.raises(ValueError, match="non-finite"):
+        nan.score(model, pf.state, xy)
+    with pytest.raises(ValueError, match="visited must be a bool tensor"):
+        ExpectedPredictiveInformationGain().score(model, pf.state, xy, visited=torch.zeros(4))
+    with pytest.raises(ValueError, match="draws random numbers"):
+        ExpectedPredictiveInformationGain("sample").score(model, pf.state, xy)
+    multiword = build(2, 2, pseudo_length=2)
+    pf = ParticleFilter(multiword, 4, seed=0, dtype=torch.float64)
+    pf.update(OBSERVATIONS[0])
+    with pytest.raises(ValueError, match="exact mode needs a finite support"):
+        ExpectedPredictiveInformationGain("exact").score(multiword, pf.state, xy)
+
+
+def test_multiword_sentences_take_the_sample_mode():
+    """Two-word pseudo-utterances (no finite support): ``auto`` samples, the utilities are
+    finite and the same for the same seed."""
+    model = build(2, 2, pseudo_length=2)
+    pf = ParticleFilter(model, 8, seed=0, dtype=torch.float64)
+    for observation in OBSERVATIONS:
+        pf.update(observation)
+    planner = ExpectedPredictiveInformationGain(num_pseudo=20)
+    xy = {"position": torch.as_tensor(CANDIDATES)}
+    first = planner.score(model, pf.state, xy, generator=torch.Generator().manual_seed(1))
+    again = planner.score(model, pf.state, xy, generator=torch.Generator().manual_seed(1))
+    assert bool(torch.isfinite(first.utilities).all())
+    assert torch.equal(first.utilities, again.utilities)
