@@ -16,7 +16,6 @@ each) and everything :func:`spcoae_torch.experiments.aggregate.aggregate` writes
 
 from __future__ import annotations
 
-import json
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,11 +23,10 @@ from typing import Any
 
 from spcoae_torch.errors import UserError
 from spcoae_torch.experiments.aggregate import aggregate
-from spcoae_torch.experiments.backends import check_backend
 from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density, Home, resolve_homes
 from spcoae_torch.experiments.methods import PAPER_METHODS, Method, parse_methods
-from spcoae_torch.experiments.results import load_results
-from spcoae_torch.experiments.runner import Run, run_all, run_folder, status
+from spcoae_torch.experiments.runner import Run, run_folder
+from spcoae_torch.experiments.sweep import run_sweep
 from spcoae_torch.exploration.config import EnvConfig
 
 #: The paper's trials per home.
@@ -120,11 +118,6 @@ def run_exp1(
         settings=settings,
         density=density,
     )
-    if not aggregate_only:
-        check_backend(backend, address, gpus_per_run)  # e.g. Ray not installed: say how
-    for run in runs:
-        status(run)  # a folder holding other settings is refused before anything is written
-    out.mkdir(parents=True, exist_ok=True)
     plan = {
         "homes": [vars(h) for h in home_list],
         "methods": [m.name for m in method_list],
@@ -138,22 +131,19 @@ def run_exp1(
         "clearance": density.clearance,
         "seeds": "trial k has seed k for every method and home",
     }
-    (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
-    _check_homes(home_list, mode, density)
-    if not aggregate_only:
-        run_all(
-            runs,
-            workers=workers,
-            threads=threads,
-            progress=progress,
-            backend=backend,
-            address=address,
-            gpus_per_run=gpus_per_run,
-            failures=out / "failures.csv",
-        )
-    results = load_results(runs)
-    if not results:
-        raise UserError(f"{out}: no finished run to aggregate")
+    results = run_sweep(
+        runs,
+        out,
+        plan,
+        aggregate_only=aggregate_only,
+        workers=workers,
+        threads=threads,
+        progress=progress,
+        backend=backend,
+        address=address,
+        gpus_per_run=gpus_per_run,
+        before_runs=lambda: _check_homes(home_list, mode, density),
+    )
     return aggregate(
         results, method_list, home_list, out, mode=mode, pictures=pictures, density=density
     )

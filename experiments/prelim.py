@@ -26,7 +26,6 @@ measure it with one worker on a quiet machine (the paper used one CPU core).
 from __future__ import annotations
 
 import dataclasses
-import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -39,7 +38,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from spcoae_torch.errors import UserError  # noqa: E402
-from spcoae_torch.experiments.backends import check_backend  # noqa: E402
 from spcoae_torch.experiments.curves import band, by_step, colours, curve_columns, curve_rows  # noqa: E402
 from spcoae_torch.experiments.homes import (  # noqa: E402
     PAPERS_DENSITY,
@@ -50,8 +48,9 @@ from spcoae_torch.experiments.homes import (  # noqa: E402
 )
 from spcoae_torch.experiments.methods import parse_method  # noqa: E402
 from spcoae_torch.experiments.pictures import comparison_figure, representative  # noqa: E402
-from spcoae_torch.experiments.results import RunResult, load_results, mean_std, select, write_csv  # noqa: E402
-from spcoae_torch.experiments.runner import Run, run_all, run_folder, status  # noqa: E402
+from spcoae_torch.experiments.results import RunResult, mean_std, select, write_csv  # noqa: E402
+from spcoae_torch.experiments.runner import Run, run_folder  # noqa: E402
+from spcoae_torch.experiments.sweep import run_sweep  # noqa: E402
 from spcoae_torch.exploration.config import EnvConfig  # noqa: E402
 from spcoae_torch.planners import planner_spec  # noqa: E402
 
@@ -301,11 +300,6 @@ def run_prelim(
         density=density,
     )
     out = Path(out)
-    if not aggregate_only:
-        check_backend(backend, address, gpus_per_run)  # e.g. Ray not installed: say how
-    for run in runs:
-        status(run)  # a folder holding other settings is refused before anything is written
-    out.mkdir(parents=True, exist_ok=True)
     plan = {
         "home": vars(homes[0]),
         "patterns": {p: PATTERNS[p] for p in letters},
@@ -318,21 +312,18 @@ def run_prelim(
         "clearance": density.clearance,
         "seeds": "trial k has seed k for every pattern",
     }
-    (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
-    if not aggregate_only:
-        run_all(
-            runs,
-            workers=workers,
-            threads=threads,
-            progress=progress,
-            backend=backend,
-            address=address,
-            gpus_per_run=gpus_per_run,
-            failures=out / "failures.csv",
-        )
-    results = load_results(runs)
-    if not results:
-        raise UserError(f"{out}: no finished run to aggregate")
+    results = run_sweep(
+        runs,
+        out,
+        plan,
+        aggregate_only=aggregate_only,
+        workers=workers,
+        threads=threads,
+        progress=progress,
+        backend=backend,
+        address=address,
+        gpus_per_run=gpus_per_run,
+    )
     return aggregate_prelim(
         results, letters, homes[0], out, mode=mode, pictures=pictures, density=density
     )
