@@ -3,18 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from spcoae_torch.cli.options import (
-    INTERRUPTED,
-    add_backend,
-    add_run_settings,
-    apply_data_root,
-    backend_of,
-    density_of,
-)
+from spcoae_torch.cli.options import INTERRUPTED, add_sweep, sweep_of
 from spcoae_torch.envs import MODES
-from spcoae_torch.errors import UserError
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -52,42 +43,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--steps", type=int, default=None, help="cap on steps per run (default: all candidates)"
     )
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help="runs at once: local processes (default 1); with --backend ray the CPUs of the "
-        "private Ray instance (default: all) or, with --address, a cap (default: none)",
-    )
-    p.add_argument("--threads", type=int, default=1, help="torch threads per process (default 1)")
-    p.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
-    p.add_argument("--out", type=Path, required=True, help="the experiment's folder")
-    p.add_argument(
-        "--aggregate-only",
-        action="store_true",
-        help="only write the tables and figures from the runs already finished",
-    )
-    p.add_argument("--no-pictures", dest="pictures", action="store_false")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_backend(p)
-    add_run_settings(p)
+    add_sweep(p, aggregate_help="only write the tables and figures from the runs already finished")
     p.set_defaults(func=run)
-
-
-def check_counts(args: argparse.Namespace) -> None:
-    """Refuse non-positive counts before anything starts."""
-    for name in ("trials", "workers", "threads", "particles", "pseudo", "steps"):
-        value = getattr(args, name, None)
-        if value is not None and value < 1:
-            raise UserError(f"--{name} must be >= 1, got {value}")
 
 
 def run(args: argparse.Namespace) -> int:
     from spcoae_torch.experiments.exp1 import run_exp1
 
-    check_counts(args)
-    backend = backend_of(args)
-    apply_data_root(args)
+    sweep = sweep_of(args)
     try:
         rows = run_exp1(
             args.out,
@@ -98,15 +61,7 @@ def run(args: argparse.Namespace) -> int:
             particles=args.particles,
             pseudo=args.pseudo,
             steps=args.steps,
-            device=args.device,
-            workers=args.workers,
-            threads=args.threads,
-            progress=not args.quiet,
-            aggregate_only=args.aggregate_only,
-            pictures=args.pictures,
-            settings=args.settings,
-            density=density_of(args),
-            **backend,
+            **sweep,
         )
     except KeyboardInterrupt:
         return INTERRUPTED  # run_all said what finished; the same command resumes

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 from typing import Any
 
 from spcoae_torch.errors import UserError
@@ -130,3 +131,55 @@ def apply_data_root(args: argparse.Namespace) -> None:
         from spcoae_torch.paths import set_data_root
 
         set_data_root(args.data_root)
+
+
+def add_sweep(parser: argparse.ArgumentParser, *, aggregate_help: str | None = None) -> None:
+    """The options a sweep (``exp1``, ``prelim``) ends with: ``--workers``, ``--threads``,
+    ``--device``, ``--out``, ``--aggregate-only`` (its help ``aggregate_help``),
+    ``--no-pictures``, ``--quiet``, then :func:`add_backend` and :func:`add_run_settings`."""
+    parser.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        help="runs at once: local processes (default 1); with --backend ray the CPUs of the "
+        "private Ray instance (default: all) or, with --address, a cap (default: none)",
+    )
+    parser.add_argument(
+        "--threads", type=int, default=1, help="torch threads per process (default 1)"
+    )
+    parser.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
+    parser.add_argument("--out", type=Path, required=True, help="the experiment's folder")
+    parser.add_argument("--aggregate-only", action="store_true", help=aggregate_help)
+    parser.add_argument("--no-pictures", dest="pictures", action="store_false")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_backend(parser)
+    add_run_settings(parser)
+
+
+def check_counts(args: argparse.Namespace) -> None:
+    """Refuse non-positive counts before anything starts."""
+    for name in ("trials", "workers", "threads", "particles", "pseudo", "steps"):
+        value = getattr(args, name, None)
+        if value is not None and value < 1:
+            raise UserError(f"--{name} must be >= 1, got {value}")
+
+
+def sweep_of(args: argparse.Namespace) -> dict[str, Any]:
+    """The keywords of ``run_exp1``/``run_prelim`` that :func:`add_sweep` adds (``workers``,
+    ``threads``, ``device``, ``progress``, ``aggregate_only``, ``pictures``, ``settings``,
+    ``density`` and :func:`backend_of`'s), after :func:`check_counts`, the backend's check and
+    :func:`apply_data_root`: ``UserError`` before anything starts."""
+    check_counts(args)
+    backend = backend_of(args)
+    apply_data_root(args)
+    return {
+        "workers": args.workers,
+        "threads": args.threads,
+        "device": args.device,
+        "progress": not args.quiet,
+        "aggregate_only": args.aggregate_only,
+        "pictures": args.pictures,
+        "settings": args.settings,
+        "density": density_of(args),
+        **backend,
+    }

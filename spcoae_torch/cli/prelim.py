@@ -3,17 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from spcoae_torch.cli.exp1 import check_counts
-from spcoae_torch.cli.options import (
-    INTERRUPTED,
-    add_backend,
-    add_run_settings,
-    apply_data_root,
-    backend_of,
-    density_of,
-)
+from spcoae_torch.cli.options import INTERRUPTED, add_sweep, sweep_of
 from spcoae_torch.envs import MODES
 
 
@@ -39,30 +30,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--method", default="ig", help="the method whose R and J vary (default: ig, SpCoAE)"
     )
     p.add_argument("--steps", type=int, default=None, help="cap on steps per run")
-    p.add_argument(
-        "--workers",
-        type=int,
-        default=None,
-        help="runs at once: local processes (default 1); with --backend ray the CPUs of the "
-        "private Ray instance (default: all) or, with --address, a cap (default: none)",
-    )
-    p.add_argument("--threads", type=int, default=1, help="torch threads per process (default 1)")
-    p.add_argument("--device", default="cpu", help="cpu or cuda (default cpu)")
-    p.add_argument("--out", type=Path, required=True, help="the experiment's folder")
-    p.add_argument("--aggregate-only", action="store_true")
-    p.add_argument("--no-pictures", dest="pictures", action="store_false")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    add_backend(p)
-    add_run_settings(p)
+    add_sweep(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from spcoae_torch.experiments.prelim import run_prelim
 
-    check_counts(args)
-    backend = backend_of(args)
-    apply_data_root(args)
+    sweep = sweep_of(args)
     try:
         run_prelim(
             args.out,
@@ -72,15 +47,7 @@ def run(args: argparse.Namespace) -> int:
             method=args.method,
             mode=args.mode,
             steps=args.steps,
-            device=args.device,
-            workers=args.workers,
-            threads=args.threads,
-            progress=not args.quiet,
-            aggregate_only=args.aggregate_only,
-            settings=args.settings,
-            density=density_of(args),
-            pictures=args.pictures,
-            **backend,
+            **sweep,
         )
     except KeyboardInterrupt:
         return INTERRUPTED  # run_all said what finished; the same command resumes
