@@ -26,7 +26,7 @@ import math
 import pytest
 import torch
 from planner_reference import DTYPE, WORDS, filtered_state, observed_lengths, tiny_model
-from test_planner_entropy import random_observations
+from test_planner_entropy import literal_entropy_after, random_observations
 
 from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.planners import EntropyPlanner
@@ -60,16 +60,22 @@ def entropy_of(mass: dict) -> float:
     return -sum(p * math.log(p) for p in mass.values() if p > 0)
 
 
+def literal_entropy_now(model, state, weights, parameters: bool) -> float:
+    """``H(p(Z | X))``: the weights summed per distinct history, plus ``Σ_r ω_r H(Θ | Z^r)``."""
+    now = collections.defaultdict(float)
+    for history, w in zip(histories(state), weights.tolist(), strict=True):
+        now[history] += w
+    h_now = entropy_of(now)
+    if parameters:
+        h_now += float((weights * model.parameter_entropy(state.n_ci, state.stats)).sum())
+    return h_now
+
+
 def literal_utility(model, state, weights, x, *, assignment, parameters, weighting) -> float:
     """``H_now − Σ_v W_v H_after(v)`` over the one-word utterances ``v``, in loops."""
     R, L, K = state.n_ci.shape
     past = histories(state)
-    now = collections.defaultdict(float)
-    for r in range(R):
-        now[past[r]] += float(weights[r])
-    h_now = entropy_of(now)
-    if parameters:
-        h_now += float((weights * model.parameter_entropy(state.n_ci, state.stats)).sum())
+    h_now = literal_entropy_now(model, state, weights, parameters)
     position = {"position": x[None]}
     log_px = torch.logsumexp(model.log_joint(state.n_ci, state.stats, position).flatten(1), -1)
     if weighting == "bayes":
@@ -272,3 +278,49 @@ def test_a_state_with_no_observations_has_one_history(weighted):
     state = filtered_state(model, [], 5, seed=0)
     planner = EntropyPlanner(parameters=False)
     assert float(planner.current_entropy(model, state)) == 0.0  # one history, all the weight
+
+
+def test_entropy_after_and_now_use_the_weights_they_are_given(weighted):
+    """Other weights than the state's own (uniform here): the literal update with them."""
+    model, state, weights, candidates = weighted
+    uniform = torch.full_like(weights, 1 / len(weights))
+    x, word = candidates[1], torch.tensor([0.0, 0.0, 1.0], dtype=DTYPE)
+    planner = EntropyPlanner(assignment="marginal")
+    got = planner.entropy_after(
+        model, state, {"position": x[None]}, {"words": word[None]}, weights=uniform
+    )
+    expected, _, _ = literal_entropy_after(model, state, uniform, x, word)
+    own, _, _ = literal_entropy_after(model, state, weights, x, word)
+    assert float(got[0]) == pytest.approx(expected, rel=1e-10)
+    assert abs(own - expected) > 1e-3  # the weights do matter here
+    for parameters in (True, False):
+        h = EntropyPlanner(parameters=parameters).current_entropy(model, state, 2 * uniform)
+        expected_now = literal_entropy_now(model, state, uniform, parameters)
+        assert float(h) == pytest.approx(expected_now, rel=1e-12)
+        assert abs(expected_now - literal_entropy_now(model, state, weights, parameters)) > 1e-3
+
+
+def test_entropy_after_takes_the_word_given_or_sampled_alike(weighted):
+    """The word given with the candidate and no pseudo-observation (one value: ``[1]``) is the
+    same update as the word as the one pseudo-observation."""
+    model, state, weights, candidates = weighted
+    x, word = candidates[0][None], torch.tensor([[1.0, 0.0, 0.0]], dtype=DTYPE)
+    planner = EntropyPlanner(assignment="exclude")
+    given = planner.entropy_after(model, state, {"position": x, "words": word}, {})
+    sampled = planner.entropy_after(model, state, {"position": x}, {"words": word})
+    assert given.shape == sampled.shape == (1,)
+    torch.testing.assert_close(given, sampled, rtol=1e-12, atol=1e-12)
+
+
+def test_entropy_after_refuses_what_it_cannot_do(weighted):
+    model, state, _, candidates = weighted
+    word = {"words": torch.tensor([[1.0, 0.0, 0.0]], dtype=DTYPE)}
+    with pytest.raises(ValueError, match="^entropy_after takes one candidate, got 2$"):
+        EntropyPlanner(assignment="marginal").entropy_after(
+            model, state, {"position": candidates}, word
+        )
+    with pytest.raises(
+        ValueError,
+        match=r"^entropy_after with assignment='sample' draws random numbers: pass generator=",
+    ):
+        EntropyPlanner().entropy_after(model, state, {"position": candidates[:1]}, word)
