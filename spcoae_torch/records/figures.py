@@ -71,6 +71,11 @@ def covariance_ellipse(mean: np.ndarray, cov: np.ndarray, scale: float = 2.0, **
     return Ellipse(mean, width, height, angle=angle, **kw)
 
 
+#: The edge width of a candidate's mark in :func:`draw_learned` (and its legend), and of a
+#: visited candidate's.
+_EDGE, _VISITED_EDGE = 0.3, 1.4
+
+
 def draw_learned(
     ax: plt.Axes,
     env: Environment,
@@ -101,7 +106,7 @@ def draw_learned(
     colours = place_colours(
         max(int(concepts.max(initial=0)), int(slot_concepts.max(initial=0))) + 1
     )
-    edge = np.where(visited, 1.4, 0.3) if visited is not None else 0.3
+    edge = np.where(visited, _VISITED_EDGE, _EDGE) if visited is not None else _EDGE
     ax.scatter(
         env.candidates[:, 0],
         env.candidates[:, 1],
@@ -147,36 +152,17 @@ def draw_learned(
 def learned_legend(visited: bool = True, path: bool = True) -> list[Any]:
     """Legend handles for :func:`draw_learned`'s marks."""
     grey = "#7f7f7f"
+
+    def candidate(edge: float, label: str) -> Line2D:
+        return Line2D([], [], ls="", marker="o", ms=5, mfc=grey, mec="black", mew=edge, label=label)
+
     handles: list[Any] = [
-        Line2D(
-            [],
-            [],
-            ls="",
-            marker="o",
-            ms=5,
-            mfc=grey,
-            mec="black",
-            mew=0.3,
-            label="candidate (colour: its concept)",
-        ),
+        candidate(_EDGE, "candidate (colour: its concept)"),
         Patch(fill=False, ec=grey, lw=2, label="position distribution (2σ ellipse)"),
         Patch(fill=True, fc="white", ec="none", label="label: words of positive PMI"),
     ]
     if visited:
-        handles.insert(
-            1,
-            Line2D(
-                [],
-                [],
-                ls="",
-                marker="o",
-                ms=5,
-                mfc=grey,
-                mec="black",
-                mew=1.4,
-                label="visited candidate",
-            ),
-        )
+        handles.insert(1, candidate(_VISITED_EDGE, "visited candidate"))
     if path:
         handles += [
             Line2D([], [], color="#d62728", lw=0.8, alpha=0.7, label="path"),
