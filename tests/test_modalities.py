@@ -23,7 +23,7 @@ def test_names_give_a_component_and_a_teacher_entry():
     assert component.attach == "C" and component.total == 1.0
     assert extra_components(["vision"])[0] is not component  # a fresh one per model
     assert teacher_sources(["vision"]) == {"vision": "features_path"}
-    assert set(MODALITIES) == {"vision"}
+    assert set(MODALITIES) == {"vision", "embedding"}
 
 
 @pytest.mark.parametrize(

@@ -16,19 +16,35 @@ from dataclasses import dataclass, field
 
 from spcoae_torch.errors import UserError
 from spcoae_torch.models.base import Component
+from spcoae_torch.models.sentence_embedding import SentenceEmbedding
 from spcoae_torch.models.vision_features import VisionFeatures
 
 
 @dataclass(frozen=True)
 class OptionalModality:
     """One optional modality: its observation key, the environment entry that holds each
-    candidate's value, how to make its component and the numeric options ``make`` takes."""
+    candidate's value (:data:`SENTENCE`: the sentence a sentence teacher says), how to make
+    its component and the options ``make`` takes (numbers > 0, or ``str``)."""
 
     name: str
     source: str
     make: Callable[..., Component]
     description: str
     options: dict[str, type] = field(default_factory=dict)
+
+
+#: The ``source`` of a modality observed from the sentence the teacher says, not from an
+#: environment entry (Experiment II's teacher, :class:`~spcoae_torch.experiments.exp2.Speaker`).
+SENTENCE = "sentence"
+
+
+def sentence_embedding(corpus: str | None = None, **options: float | int) -> SentenceEmbedding:
+    """:class:`SentenceEmbedding` with its PCA fitted on every caption of the room-sentence
+    corpus at ``corpus`` (default: :func:`~spcoae_torch.language.sentences.load_sentences`'s)."""
+    from spcoae_torch.language.sentences import load_sentences
+
+    captions = load_sentences(corpus).captions.values()
+    return SentenceEmbedding([c.text for room in captions for c in room], **options)
 
 
 #: The optional modalities, by the name a configuration gives.
@@ -41,23 +57,37 @@ MODALITIES: dict[str, OptionalModality] = {
         "Dirichlet-multinomial on C, one image weighing as one draw",
         options={"total": float, "alpha": float, "pseudo_draws": int},
     ),
+    "embedding": OptionalModality(
+        name="embedding",
+        source=SENTENCE,
+        make=sentence_embedding,
+        description="all-MiniLM-L6-v2 embedding of the sentence said (spcoae exp2), whitened "
+        "PCA to dim dimensions fitted on the sentence corpus, a Gaussian per concept with an "
+        "NIW prior; needs the [language] extra",
+        options={"dim": int, "kappa0": float, "nu0": float, "within": float, "corpus": str},
+    ),
 }
 
 
-def parse_modality(text: str) -> tuple[OptionalModality, dict[str, float | int]]:
+def parse_modality(text: str) -> tuple[OptionalModality, dict[str, float | int | str]]:
     """``NAME[:KEY=VALUE]...`` -> the modality and its options; :class:`UserError` naming what
     is wrong."""
     name, _, rest = text.partition(":")
     if name not in MODALITIES:
         raise UserError(f"unknown modality {name!r}; known: {', '.join(MODALITIES)}")
     modality = MODALITIES[name]
-    options: dict[str, float | int] = {}
+    options: dict[str, float | int | str] = {}
     for item in filter(None, rest.split(":")):
         key, _, value = item.partition("=")
         kind = modality.options.get(key)
         if kind is None:
             known = ", ".join(modality.options) or "none"
             raise UserError(f"modality {text!r}: unknown option {key!r} (known: {known})")
+        if kind is str:
+            if not value:
+                raise UserError(f"modality {text!r}: {key} is empty")
+            options[key] = value
+            continue
         try:
             number = kind(value)
         except ValueError:
