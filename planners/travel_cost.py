@@ -13,6 +13,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -45,6 +46,31 @@ class TravelPenalty:
         if self.eta == 0:
             return torch.zeros_like(cost)
         return self.eta * cost
+
+
+def price_stays(costs: np.ndarray) -> np.ndarray:
+    """Travel costs ``[A]`` (cells, ``inf`` unreachable) with a stay priced as a move: every
+    candidate at cost 0 (where the robot stands) costs the cheapest move to another candidate
+    plus one cell.
+
+    Why. With revisits (Experiment II) the robot's own candidate may be chosen again, and its
+    A* cost is 0. At the paper's ``η = 0.005`` the nearest other candidate (16 cells away on
+    ``flat6``) costs 0.08 nats, more than any IG in the first steps, when every particle
+    agrees and the IG is 0 to rounding everywhere; hearing the same sentence again keeps the
+    particles agreeing, so ``ig-cost`` stayed on its first candidate for all 100 steps. A
+    stay is not free: it takes a step and an answer, as a move does. Priced as the cheapest
+    move, a stay is chosen only for its information; the extra cell makes a stay lose a tie
+    (utilities equal to rounding) by ``η`` nats, and keeps it when its IG beats every move's
+    by more than ``η`` per cell of difference. Without a move (one candidate, or none
+    reachable) the costs are returned as they are. The explorer applies this only when
+    revisits are allowed; the travel it records stays the true A* length.
+    """
+    costs = np.asarray(costs, dtype=float)
+    stays = costs == 0
+    moves = costs[~stays & np.isfinite(costs)]
+    if not stays.any() or not moves.size:
+        return costs
+    return np.where(stays, moves.min() + 1.0, costs)
 
 
 class WithTravelCost(Planner):

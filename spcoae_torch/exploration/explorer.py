@@ -24,6 +24,7 @@ from torch import Tensor
 from spcoae_torch.engine import ParticleFilter, StepResult
 from spcoae_torch.envs import Environment
 from spcoae_torch.envs.travel import snap_to_free
+from spcoae_torch.planners.travel_cost import price_stays
 
 
 class ExplorationOver(Exception):
@@ -101,7 +102,8 @@ class Explorer:
         planner: a :class:`~spcoae_torch.planners.base.Planner` (see
             :func:`~spcoae_torch.planners.make_planner`).
         env: the environment (map, candidates, travel costs).
-        revisits: allow choosing a visited candidate again (Experiment II) or not (I).
+        revisits: allow choosing a visited candidate again (Experiment II) or not (I); with
+            revisits a stay is priced as the cheapest move (:func:`price_stays`).
         stop_below: stop once the largest IG stays below this for ``patience`` steps.
         given: the name of the model component that the candidates' positions feed.
         seed: seeds the planner's generator (pseudo-observations, random choices).
@@ -173,7 +175,9 @@ class Explorer:
             self.given_candidates,
             weights=pf.weights(),
             generator=self.generator,
-            travel_cost=torch.as_tensor(costs, device=pf.device, dtype=pf.dtype),
+            travel_cost=torch.as_tensor(
+                price_stays(costs) if self.revisits else costs, device=pf.device, dtype=pf.dtype
+            ),
             visited=torch.as_tensor(self.state.visited, device=pf.device),
         )
         utilities = scores.utilities
