@@ -12,7 +12,17 @@ planner with pseudo-utterances as long as utterances seen so far. Composes
 - ``pmi.json``: the top words of every position distribution of the best particle, per step;
 - ``experiment2.json``: the summary plus the step at which the IG stopping rule would have
   stopped (the largest IG below ``stop_below``, by default 10 % of the largest IG seen so far,
-  for ``patience`` consecutive steps).
+  for ``patience`` consecutive steps), the step at which learning stopped (the padded ARI of C
+  within 0.05 of its final value from then on, :func:`learning_stopped_step`), where the rules
+  of :data:`STOPPING_RULES` would have stopped, the step each area was first visited, and
+  whether the bathroom and the toilet ended in different concepts (:func:`apart`).
+
+Optional modalities (``modalities=["embedding"]``, ``spcoae exp2 --modality embedding``): the
+teacher (:class:`Speaker`) gives each modality whose source is the sentence (the embedding)
+the sentence it said; ``words=False`` withholds the bag of words (the words component stays in
+the model but is never observed: its predictive is 1 under every concept and its
+pseudo-utterances are empty, so it changes nothing). :func:`run_seeds` runs several seeds and
+writes their means and spreads.
 """
 
 from __future__ import annotations
@@ -29,17 +39,120 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+import torch  # noqa: E402
 
+from spcoae_torch.envs.environment import Environment  # noqa: E402
 from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density  # noqa: E402
 from spcoae_torch.exploration.config import configure  # noqa: E402
 from spcoae_torch.exploration.explorer import Explorer, Step  # noqa: E402
+from spcoae_torch.exploration.modalities import SENTENCE, parse_modality  # noqa: E402
 from spcoae_torch.exploration.monitor import LearnedView, learned_view  # noqa: E402
 from spcoae_torch.exploration.run_store import RunFolder  # noqa: E402
 from spcoae_torch.exploration.session import explore  # noqa: E402
 from spcoae_torch.language.sentences import SentenceTeacher, load_sentences  # noqa: E402
+from spcoae_torch.observation import Observation  # noqa: E402
+from spcoae_torch.records.evaluation import padded_assignments  # noqa: E402
 from spcoae_torch.records.figures import figure_grid  # noqa: E402
 
 SNAPSHOTS = (5, 20, 25, 80)
+#: The IG stopping rules measured against :func:`learning_stopped_step`: (fraction of the
+#: running maximum, patience); the first is the default rule.
+STOPPING_RULES = ((0.1, 3), (0.25, 3), (0.25, 5), (0.5, 5), (0.5, 10))
+#: The room types whose concepts :func:`apart` compares (the bag of words merged them).
+APART = ("bathroom", "toilet/restroom")
+#: What :func:`run_seeds` averages over the seeds.
+SEED_KEYS = (
+    "ari_C_padded",
+    "ari_i_padded",
+    "areas_visited",
+    "all_areas_step",
+    "apart",
+    "learning_stopped_step",
+    "stopping_step",
+)
+
+
+class Speaker(SentenceTeacher):
+    """A :class:`SentenceTeacher` whose answer also carries the sentence itself, under each
+    observation key in ``sentence_keys`` (the modalities whose source is the sentence), and
+    the bag of words only if ``words``.
+
+    Args:
+        env: the environment.
+        sentence_keys: the observation keys that get the sentence (``("embedding",)``).
+        words: whether the answer carries the bag of words (default True).
+        **options: those of :class:`SentenceTeacher`.
+    """
+
+    def __init__(
+        self,
+        env: Environment,
+        *,
+        sentence_keys: Sequence[str] = (),
+        words: bool = True,
+        **options: Any,
+    ) -> None:
+        super().__init__(env, **options)
+        self.sentence_keys, self.speak_words = tuple(sentence_keys), bool(words)
+
+    def answer(self, a: int) -> Observation:
+        """``position``, ``words`` (unless withheld) and the sentence under each key."""
+        values = dict(super().answer(a))  # draws the sentence: it is now last_sentence
+        values.update({key: self.last_sentence for key in self.sentence_keys})
+        if not self.speak_words:
+            del values["words"]
+        return Observation(values)
+
+
+def with_corpus(modalities: Sequence[str], sentences: str | Path | None) -> list[str]:
+    """``modalities`` with ``corpus=<sentences>`` added to each whose source is the sentence
+    and that takes a corpus but names none, so that its PCA is fitted on the corpus the
+    teacher speaks from (and a resumed run's ``config.json`` names it)."""
+    out = []
+    for text in modalities:
+        modality, options = parse_modality(text)
+        if (
+            sentences is not None
+            and modality.source == SENTENCE
+            and "corpus" in modality.options
+            and "corpus" not in options
+        ):
+            text = f"{text}:corpus={Path(sentences).resolve()}"
+        out.append(text)
+    return out
+
+
+def learning_stopped_step(ari: Sequence[float], tolerance: float = 0.05) -> int:
+    """The first step (1-based) from which the score ``ari`` stays within ``tolerance`` of
+    its final value: when learning stopped, seen from the end of the run (a rule that needs
+    the ground truth and the future; the IG rules are measured against it)."""
+    values = np.asarray(ari, dtype=float)
+    far = np.flatnonzero(np.abs(values - values[-1]) > tolerance)
+    return int(far[-1]) + 2 if far.size else 1
+
+
+def areas_first_visited(explorer: Explorer) -> dict[str, int | None]:
+    """Place name -> the step (1-based) the robot first observed it, None if never."""
+    first: dict[str, int | None] = dict.fromkeys(explorer.env.place_names)
+    for step, a in enumerate(explorer.history, 1):
+        name = explorer.env.place_names[int(explorer.env.place_of[a])]
+        if first[name] is None:
+            first[name] = step
+    return first
+
+
+def apart(explorer: Explorer, places: Sequence[int]) -> float:
+    """How far two places ended in different concepts: the particles' weight in which the
+    most frequent concept of place ``places[0]``'s candidates differs from that of
+    ``places[1]``'s (every candidate through the predictive padding: its latest observation's
+    concept, or the MAP concept given its position)."""
+    pf = explorer.filter
+    concepts, _ = padded_assignments(
+        pf.model, pf.state, explorer.given_candidates, explorer.history
+    )  # [R, A]
+    place_of = torch.as_tensor(explorer.env.place_of, device=concepts.device)
+    first, second = (concepts[:, place_of == p].mode(-1).values for p in places)
+    return float((pf.weights() * (first != second).to(pf.weights().dtype)).sum())
 
 
 def stopping_step(
@@ -117,6 +230,8 @@ def run_experiment2(
     stop_below: float | None = None,
     patience: int = 3,
     revisit: str = "same",
+    modalities: Sequence[str] = (),
+    words: bool = True,
     overwrite: bool = False,
     progress: bool = True,
     tensorboard: bool = True,
@@ -133,7 +248,9 @@ def run_experiment2(
     ``stop_below`` defaults to 10 % of the largest IG seen so far. ``revisit="same"`` (the
     default) gives each candidate its own sentence, said again on a revisit, which is how we
     read the paper's "a different sentence is provided for each candidate point";
-    ``"new"`` draws a new sentence at every visit. The run is not resumable
+    ``"new"`` draws a new sentence at every visit. ``modalities`` are added to position + words
+    (``"embedding"``: the sentence embedding, its PCA fitted on ``sentences``); ``words=False``
+    withholds the bag of words (see the module). The run is not resumable
     here (the per-step figures need every step in one process); use ``spcoae explore
     --resume`` on the folder to continue the exploration itself.
 
@@ -161,6 +278,8 @@ def run_experiment2(
             stop_below=stop_below,
             patience=patience,
             revisit=revisit,
+            modalities=tuple(modalities),
+            words=words,
             overwrite=overwrite,
             tensorboard=tensorboard,
             settings=tuple(settings),
@@ -177,7 +296,17 @@ def run_experiment2(
             gpus_per_run=gpus_per_run,
         )
     corpus = load_sentences(sentences)
-    teacher = functools.partial(SentenceTeacher, sentences=corpus, seed=seed, revisit=revisit)
+    modalities = with_corpus(modalities, sentences)
+    keys = [m.name for m, _ in map(parse_modality, modalities) if m.source == SENTENCE]
+    teachers: list[Speaker] = []
+
+    def teacher(env: Environment) -> Speaker:
+        made = Speaker(
+            env, sentence_keys=keys, words=words, sentences=corpus, seed=seed, revisit=revisit
+        )
+        teachers.append(made)
+        return made
+
     views: dict[int, LearnedView] = {}
     paths: dict[int, np.ndarray] = {}
     pmi: dict[int, dict[str, list[list[Any]]]] = {}
@@ -205,6 +334,7 @@ def run_experiment2(
         steps=steps,
         hyper="experiment2",
         revisits=True,
+        modalities=tuple(modalities),
         pseudo_length="observed",
         spacing=density.spacing,
         clearance=density.clearance,
@@ -224,11 +354,25 @@ def run_experiment2(
         for r in csv.DictReader(open(folder.path / "steps.csv"))
     ]
     ig_max = [r["ig_max"] for r in rows]
+    explorer = seen[0]
+    room_types = teachers[0].room_types
+    pair = [room_types.index(t) for t in APART] if set(APART) <= set(room_types) else None
+    first = areas_first_visited(explorer)
     result = {
         **summary,
         "stop_below": stop_below if stop_below is not None else "10% of the running max",
         "patience": patience,
         "stopping_step": stopping_step(ig_max, stop_below, patience),
+        "learning_stopped_step": learning_stopped_step([r["ari_C_padded"] for r in rows]),
+        "stopping_rules": {
+            f"{fraction:g} of max, {wait} steps": stopping_step(ig_max, None, wait, fraction)
+            for fraction, wait in STOPPING_RULES
+        },
+        "areas_first_visited": first,
+        "areas_visited": sum(v is not None for v in first.values()),
+        "all_areas_step": None if None in first.values() else max(first.values()),
+        "apart": None if pair is None else apart(explorer, pair),
+        "words_heard": words,
         "revisit": revisit,
         "vocabulary": seen[0].filter.model.component("words").vocabulary_size,
         "sentences": corpus.source,
@@ -244,3 +388,27 @@ def run_experiment2(
     folder.write_json("pmi.json", pmi)
     folder.write_json("experiment2.json", result)
     return result
+
+
+def run_seeds(out: str | Path, seeds: Sequence[int], **options: Any) -> dict[str, Any]:
+    """:func:`run_experiment2` once per seed, into ``out/seed-<s>``, and ``out/seeds.json``:
+    every seed's result and the mean and standard deviation (over the seeds where it is
+    defined) of each of :data:`SEED_KEYS`, with how many seeds define it; ``apart`` is also
+    counted as the seeds where it is above 0.5. Returns what ``seeds.json`` holds."""
+    out = Path(out)
+    results = {int(s): run_experiment2(out / f"seed-{s}", seed=int(s), **options) for s in seeds}
+    summary: dict[str, Any] = {"seeds": list(results)}
+    for key in SEED_KEYS:
+        values = np.array([r[key] for r in results.values() if r.get(key) is not None], dtype=float)
+        summary[key] = {
+            "mean": float(values.mean()) if values.size else None,
+            "std": float(values.std(ddof=1)) if values.size > 1 else None,
+            "seeds": int(values.size),
+        }
+    summary["apart_seeds"] = sum(
+        1 for r in results.values() if r.get("apart") is not None and r["apart"] > 0.5
+    )
+    summary["runs"] = {str(s): r for s, r in results.items()}
+    out.mkdir(parents=True, exist_ok=True)
+    RunFolder(out).write_json("seeds.json", summary)
+    return summary
