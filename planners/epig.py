@@ -28,8 +28,9 @@ visited or the caller does not say), ``"all"`` candidates, or a user-given mappi
 modalities to ``[T, *event]``; ``max_targets`` keeps a fixed random subset (seeded by
 ``target_seed``, the same for every decision with the same targets).
 
-How it is computed. Particles with equal states (copies after resampling) are merged, their
-weights summed: ``D <= R`` distinct particles. In the units of
+How it is computed. Particles with equal states up to relabelling (copies after resampling,
+label-permuted particles: :func:`distinct_particles`) are merged, their weights summed:
+``D <= R`` distinct particles. In the units of
 :mod:`spcoae_torch.planners.tables` (``m`` the slot the sampled modalities hang from, ``o`` the
 other index: ``(m, o) = (l, k)`` for words on ``C``), the update at cell ``(m*, o*)`` changes
 only row ``m*`` and column ``o*`` of the target's terms (the prior over ``(C, i)`` up to a
@@ -79,7 +80,7 @@ all hang from one index (``C``, as the words, or ``i``): ``ValueError`` otherwis
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, fields
 
 import torch
 from torch import Tensor
@@ -90,27 +91,52 @@ from spcoae_torch.models.base import Component, Stats, unique_rows
 from spcoae_torch.planners.base import MAX_ELEMENTS, Planner, Scores, ScoringInputs
 from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import PseudoObservationTables, softmax
+from spcoae_torch.planners.travel_cost import TravelPenalty, WithTravelCost
 from spcoae_torch.rng import categorical
 
 MODES: tuple[str, ...] = ("auto", "exact", "sample")
 TARGETS: tuple[str, ...] = ("unvisited", "all")
+#: ``epig-cost``'s default η per cell (docs/planners.md, "EPIG's η").
+EPIG_ETA = 0.0001
 
 
 def distinct_particles(
     model: SpatialConceptModel, state: ParticleState, weights: Tensor
 ) -> tuple[ParticleState, Tensor]:
-    """The ``D`` distinct particles and their summed weights ``[D]``.
+    """The ``D`` distinct particles up to relabelling, and their summed weights ``[D]``.
 
-    Two particles are equal when their counts ``t_lk`` and, for every component, the distinct
-    slot (``Component.unique_slots``) of each of their slots are.
+    Two particles are the same when one is the other with its concepts and its position
+    distributions relabelled: their counts ``t_lk`` and their components' distinct slots
+    (``Component.unique_slots``) agree once the rows (concepts) and the columns (position
+    distributions) of each are sorted by their slots' ids and counts. The weak-limit priors
+    over ``(C, i)`` are symmetric in the labels and a component's empty slots are all alike,
+    so such particles predict the same words at every position, which is all EPIG reads (the
+    words are label-free). Slots that tie in the sort keep their order (two used slots with
+    equal statistics and counts): such particles may stay apart, which is exact too.
     """
-    keys = [state.n_ci.flatten(1)]
+    n = state.n_ci
+    ids = {c.name: c.unique_slots(state.stats[c.name])[1] for c in model.components}
+    rows = _label_order([ids[c.name] for c in model.components if c.attach == "C"], n.sum(-1))
+    cols = _label_order([ids[c.name] for c in model.components if c.attach == "i"], n.sum(-2))
+    L, K = n.shape[1:]
+    canonical = n.gather(1, rows[:, :, None].expand(-1, -1, K))
+    canonical = canonical.gather(2, cols[:, None, :].expand(-1, L, -1))
+    keys = [canonical.flatten(1)]
     for c in model.components:
-        _, inverse = c.unique_slots(state.stats[c.name])
-        keys.append(inverse.to(state.n_ci.dtype))
+        order = rows if c.attach == "C" else cols
+        keys.append(ids[c.name].gather(1, order).to(n.dtype))
     inverse, first = unique_rows(torch.cat(keys, 1))
     summed = torch.zeros(first.shape[0], device=weights.device, dtype=weights.dtype)
     return state.select(first), summed.index_add_(0, inverse, weights)
+
+
+def _label_order(ids: list[Tensor], counts: Tensor) -> Tensor:
+    """``[R, S]``: each particle's slots sorted by their components' distinct-slot ids, then by
+    their counts (stable: ties keep their order)."""
+    order = torch.arange(counts.shape[1], device=counts.device).expand_as(counts)
+    for key in reversed([*ids, counts]):  # the first key sorted last: it decides
+        order = order.gather(1, torch.argsort(key.gather(1, order), dim=1, stable=True))
+    return order
 
 
 def _flat_batch(stats: Stats, batch: int) -> Stats:
@@ -216,6 +242,10 @@ class ExpectedPredictiveInformationGain(Planner):
 
     def evaluate(self, inputs: ScoringInputs) -> Scores:
         """``EPIG(a)`` as both the utilities and the information gain: ``[A]``."""
+        tables = PseudoObservationTables(inputs.model, inputs.state, list(inputs.candidates))
+        if not tables.sampled:  # nothing to hear yet (no word known): nothing to learn
+            zero = torch.zeros(inputs.num_candidates, device=tables.device, dtype=tables.dtype)
+            return Scores(zero, zero)
         problem = EPIGProblem(inputs, self.target_values(inputs), self)
         support = problem.tables.support(self.max_support)
         if self.mode == "exact" or (self.mode == "auto" and support is not None):
@@ -586,7 +616,7 @@ def _mutual_information(joint: Tensor) -> Tensor:
 class EPIGOptions:
     """The options of ``epig`` (``epig-cost`` adds ``eta``)."""
 
-    mode: str = option(
+    epig_mode: str = option(
         "auto",
         "exact (sums over the finite support), sample (J draws per particle), auto (exact "
         "when there is a support)",
@@ -618,7 +648,12 @@ class EPIGOptions:
     )
 
     def __post_init__(self) -> None:
-        ExpectedPredictiveInformationGain(**asdict(self))  # ValueError for a bad value
+        self.build()  # ValueError for a bad value
+
+    def build(self) -> ExpectedPredictiveInformationGain:
+        """The planner of these options (``eta`` aside)."""
+        values = {f.name: getattr(self, f.name) for f in fields(EPIGOptions)}
+        return ExpectedPredictiveInformationGain(values.pop("epig_mode"), **values)
 
 
 @register_planner(
@@ -629,4 +664,32 @@ class EPIGOptions:
     order=20,
 )
 def _epig(options: EPIGOptions) -> ExpectedPredictiveInformationGain:
-    return ExpectedPredictiveInformationGain(**asdict(options))
+    return options.build()
+
+
+@dataclass(frozen=True)
+class EPIGCostOptions(EPIGOptions):
+    """``epig-cost``: the EPIG options and ``epig_eta`` (``@eta``), the travel-cost weight
+    at EPIG's scale (its own field: ``--eta`` is the paper's 0.005 for the IG)."""
+
+    epig_eta: float = option(
+        EPIG_ETA,
+        "travel-cost weight η per cell at EPIG's scale (docs/planners.md)",
+        flag="epig-eta",
+        spec="eta",
+    )
+
+    def __post_init__(self) -> None:
+        EPIGOptions.__post_init__(self)
+        TravelPenalty(self.epig_eta)  # ValueError for a negative or non-finite η
+
+
+@register_planner(
+    "epig-cost",
+    options=EPIGCostOptions,
+    label="EPIG with travel cost",
+    summary="EPIG − η · A* cells",
+    order=21,
+)
+def _epig_cost(options: EPIGCostOptions) -> WithTravelCost:
+    return WithTravelCost(options.build(), eta=options.epig_eta)

@@ -10,6 +10,8 @@ float64, ``prune=0``. Two states: (L, K) = (2, 3) never resampled (unequal weigh
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -18,10 +20,11 @@ from independent_epig import Hyper, epig, mutual_information
 from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.engine.concept_prior import ConceptPrior
 from spcoae_torch.engine.model import SpatialConceptModel
+from spcoae_torch.engine.particles import ParticleState
 from spcoae_torch.models.bag_of_words import BagOfWords
 from spcoae_torch.models.gaussian_position import GaussianPosition
 from spcoae_torch.planners import make_planner
-from spcoae_torch.planners.epig import ExpectedPredictiveInformationGain
+from spcoae_torch.planners.epig import ExpectedPredictiveInformationGain, distinct_particles
 
 VOCABULARY = ["kitchen", "bedroom", "toilet"]
 OBSERVATIONS = [
@@ -216,3 +219,44 @@ def test_multiword_sentences_take_the_sample_mode():
     again = planner.score(model, pf.state, xy, generator=torch.Generator().manual_seed(1))
     assert bool(torch.isfinite(first.utilities).all())
     assert torch.equal(first.utilities, again.utilities)
+
+
+def relabelled(model, state, concepts, positions):
+    """``state`` with its concepts and position distributions renamed by the permutations
+    ``concepts [L]``, ``positions [K]`` (every statistic's slot dim permuted)."""
+    n_ci = state.n_ci[:, concepts][:, :, positions]
+    stats = {
+        c.name: {
+            key: t[:, concepts if c.attach == "C" else positions]
+            for key, t in state.stats[c.name].items()
+        }
+        for c in model.components
+    }
+    return dataclasses.replace(state, n_ci=n_ci, stats=stats)
+
+
+def test_relabelled_particles_are_merged_and_score_alike(setting):
+    """Particles that are others with their labels permuted merge into them
+    (``distinct_particles``), and EPIG is the same to rounding."""
+    _, model, pf, _, _ = setting
+    L, K = model.L, model.K
+    shuffled = relabelled(model, pf.state, torch.arange(L).flip(0), torch.roll(torch.arange(K), 1))
+    w = pf.weights()
+    one, _ = distinct_particles(model, pf.state, w)
+    both = ParticleState(
+        n_ci=torch.cat([pf.state.n_ci, shuffled.n_ci]),
+        stats={
+            name: {key: torch.cat([t, shuffled.stats[name][key]]) for key, t in s.items()}
+            for name, s in pf.state.stats.items()
+        },
+        log_weights=torch.cat([pf.state.log_weights, pf.state.log_weights]),
+        log_evidence=pf.state.log_evidence,
+    )
+    merged, summed = distinct_particles(model, both, torch.cat([w, w]) / 2)
+    assert merged.num_particles == one.num_particles
+    np.testing.assert_allclose(summed.sum().item(), 1.0, rtol=1e-12)
+    planner = ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0)
+    xy = {"position": torch.as_tensor(CANDIDATES)}
+    alone = planner.score(model, pf.state, xy, weights=w).utilities
+    mixed = planner.score(model, shuffled, xy, weights=w).utilities
+    np.testing.assert_allclose(mixed.numpy(), alone.numpy(), rtol=1e-10)

@@ -45,6 +45,8 @@ from spcoae_torch.planners import (
     WithTravelCost,
     planners,
 )
+from spcoae_torch.planners.epig import ExpectedPredictiveInformationGain
+from spcoae_torch.planners.farthest import Farthest
 
 SEEDS = 16  # seeds per distribution in the order test
 TOY_SEEDS = 8  # seeds averaged in the toy
@@ -61,6 +63,10 @@ KNOWN_ANSWERS: dict[type, int | None] = {
     IGMin: AGREED,  # the smallest information gain first
     TravelCost: AGREED,  # the nearest first
     Random: None,
+    # EPIG: the far candidate's answer tells the most about the answers at the targets (every
+    # candidate: nothing is visited), itself included, where no particle knows the words yet
+    ExpectedPredictiveInformationGain: FAR,
+    Farthest: FAR,  # the farthest from the robot first
 }
 
 
