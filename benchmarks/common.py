@@ -1,4 +1,4 @@
-"""Helpers shared by the benchmark scripts: timing, tables and JSON rows."""
+"""Helpers shared by the benchmark scripts: timing, tables and JSON rows, a learned filter."""
 
 from __future__ import annotations
 
@@ -7,8 +7,33 @@ import json
 import statistics
 import time
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import torch
+
+from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine.factory import paper_model
+from spcoae_torch.observation import Observation
+
+#: The words of the learned filter's 10 places, one each.
+WORDS = [f"place{g}" for g in range(10)]
+
+
+def learned_filter(
+    n: int, R: int, device: torch.device, dtype: torch.dtype, **options: Any
+) -> ParticleFilter:
+    """A filter of ``R`` particles (seed 0; ``options``: more :class:`ParticleFilter`
+    keywords, e.g. the rejuvenation) that has learned ``n`` observations of 10 places with 10
+    words: observation ``t`` is place ``t % 10`` said with :data:`WORDS` ``[t % 10]``, at the
+    place's centre (drawn once, ``N(0, 3²)`` per axis) plus ``N(0, 0.3²)`` noise."""
+    pf = ParticleFilter(paper_model(), R, device=device, dtype=dtype, seed=0, **options)
+    g = torch.Generator().manual_seed(0)
+    centres = torch.randn(10, 2, generator=g, dtype=torch.float64) * 3
+    for step in range(n):
+        place = step % 10
+        x = centres[place] + 0.3 * torch.randn(2, generator=g, dtype=torch.float64)
+        pf.update(Observation(position=x.tolist(), words=[WORDS[place]]))
+    return pf
 
 
 def median_seconds(

@@ -26,14 +26,13 @@ import time
 
 import numpy as np
 import torch
-from common import devices, emit, parser
+from common import WORDS, devices, emit, learned_filter, parser
 
 from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.engine.factory import paper_model
 from spcoae_torch.engine.rejuvenation import DEFAULT_EVERY, DEFAULT_WINDOW
 from spcoae_torch.observation import Observation
 
-WORDS = [f"place{g}" for g in range(10)]
 #: (sweeps, window, every, split-merge) of the time table; (0, -, -, 0) is the paper's filter.
 SETTINGS = [(0, 0, 1, 0)] + [(s, w, 1, 0) for s in (1, 2) for w in (10, 20, 50)]
 SETTINGS += [(1, DEFAULT_WINDOW, DEFAULT_EVERY, 0), (1, 10, 10, 0), (2, 20, 10, 0)]
@@ -41,19 +40,12 @@ SETTINGS += [(1, 10, 10, 1), (1, DEFAULT_WINDOW, DEFAULT_EVERY, 1)]
 
 
 def learned(n: int, R: int, device: torch.device, dtype: torch.dtype, setting) -> ParticleFilter:
-    """A filter with the rejuvenation ``setting`` that has learned ``n`` observations of 10
-    places with 10 words (the data of benchmarks/update.py)."""
+    """:func:`~common.learned_filter` (the data of benchmarks/update.py) with the rejuvenation
+    ``setting``."""
     sweeps, window, every, split_merge = setting
     kw = {"rejuvenate": sweeps, "rejuvenate_window": max(window, 1), "rejuvenate_every": every}
     kw["rejuvenate_split_merge"] = split_merge
-    pf = ParticleFilter(paper_model(), R, device=device, dtype=dtype, seed=0, **kw)
-    g = torch.Generator().manual_seed(0)
-    centres = torch.randn(10, 2, generator=g, dtype=torch.float64) * 3
-    for step in range(n):
-        place = step % 10
-        x = centres[place] + 0.3 * torch.randn(2, generator=g, dtype=torch.float64)
-        pf.update(Observation(position=x.tolist(), words=[WORDS[place]]))
-    return pf
+    return learned_filter(n, R, device, dtype, **kw)
 
 
 def time_table(args) -> None:

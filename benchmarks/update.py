@@ -9,25 +9,9 @@ weighting and multinomial resampling of all particles), on the CPU and, when pre
 from __future__ import annotations
 
 import torch
-from common import devices, emit, median_seconds, parser
+from common import WORDS, devices, emit, learned_filter, median_seconds, parser
 
-from spcoae_torch.engine import ParticleFilter
-from spcoae_torch.engine.factory import paper_model
 from spcoae_torch.observation import Observation
-
-WORDS = [f"place{g}" for g in range(10)]
-
-
-def filter_after(n: int, R: int, device: torch.device, dtype: torch.dtype) -> ParticleFilter:
-    """A filter that has learned ``n`` observations of 10 places with 10 words."""
-    pf = ParticleFilter(paper_model(), R, device=device, dtype=dtype, seed=0)
-    g = torch.Generator().manual_seed(0)
-    centres = torch.randn(10, 2, generator=g, dtype=torch.float64) * 3
-    for step in range(n):
-        place = step % 10
-        x = centres[place] + 0.3 * torch.randn(2, generator=g, dtype=torch.float64)
-        pf.update(Observation(position=x.tolist(), words=[WORDS[place]]))
-    return pf
 
 
 def main() -> None:
@@ -39,7 +23,7 @@ def main() -> None:
     for device in devices():
         dtype = torch.float64 if device.type == "cpu" else torch.float32
         for R in args.particles:
-            pf = filter_after(args.observations, R, device, dtype)
+            pf = learned_filter(args.observations, R, device, dtype)
             obs = Observation(position=[0.5, -0.5], words=[WORDS[3]])
             seconds = median_seconds(
                 lambda pf=pf, obs=obs: pf.update(obs), repeats=args.repeats, device=device
