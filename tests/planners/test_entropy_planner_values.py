@@ -23,6 +23,7 @@ from __future__ import annotations
 import collections
 import math
 
+import numpy as np
 import pytest
 import torch
 from planner_reference import DTYPE, WORDS, filtered_state, observed_lengths, tiny_model
@@ -324,3 +325,46 @@ def test_entropy_after_refuses_what_it_cannot_do(weighted):
         match=r"^entropy_after with assignment='sample' draws random numbers: pass generator=",
     ):
         EntropyPlanner().entropy_after(model, state, {"position": candidates[:1]}, word)
+
+
+@pytest.mark.parametrize("assignment", ["marginal", "exclude"])
+def test_with_every_modality_given_every_mode_gives_the_one_update(weighted, assignment):
+    """Candidates that give the word too leave nothing to sample: the exact mode (one support
+    value), ``J`` per particle and ``per_candidate`` all give ``H_now − H_after(x_a, s_a)``
+    of the literal update, the last as the mean of 3 equal terms (weights 1/3 in float64)."""
+    model, state, weights, candidates = weighted
+    words = torch.eye(len(WORDS), dtype=DTYPE)[[0, 2]]
+    given = {"position": candidates, "words": words}
+    expected = []
+    for x, word in zip(candidates, words, strict=True):
+        after, w_new, q = literal_entropy_after(model, state, weights, x, word)
+        if assignment == "exclude":
+            after -= float((w_new * -torch.special.xlogy(q, q).sum(-1)).sum())
+        expected.append(literal_entropy_now(model, state, weights, True) - after)
+    for options in (dict(mode="exact"), dict(), dict(per_candidate=3)):
+        planner = EntropyPlanner(4, assignment=assignment, normalise=True, **options)
+        got = planner.score(model, state, given, weights=weights, generator=torch.Generator())
+        np.testing.assert_allclose(got.utilities.numpy(), expected, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "options",
+    [dict(), dict(per_candidate=30), dict(assignment="marginal", per_candidate=30)],
+    ids=["J-per-particle", "per-candidate", "per-candidate-marginal"],
+)
+def test_the_generator_alone_decides_the_draws(weighted, options):
+    """The same seed gives the same estimate whatever torch's global generator did meanwhile;
+    another seed another estimate."""
+    model, state, weights, candidates = weighted
+    planner = EntropyPlanner(3, **options)
+    runs = []
+    for global_seed, seed in ((0, 5), (1, 5), (0, 6)):
+        torch.manual_seed(global_seed)
+        generator = torch.Generator().manual_seed(seed)
+        runs.append(
+            planner.score(
+                model, state, {"position": candidates}, weights=weights, generator=generator
+            ).utilities
+        )
+    assert torch.equal(runs[0], runs[1])
+    assert not torch.equal(runs[0], runs[2])
