@@ -156,6 +156,38 @@ def filtered_state(
     return pf.state
 
 
+def disputed_state(
+    model: SpatialConceptModel, R: int = 20, *, at_b: int = 2, spread: float = 0.0
+) -> ParticleState:
+    """Half the particles heard "kitchen" twice at A = (-2, 0), half "bedroom" (in another
+    concept); all heard "toilet" ``at_b`` times at B = (2, 0): the particles disagree about
+    the words at A only. Visit ``n`` is moved by ``spread · (n % 3 − 1, n // 3 % 3 − 1)`` m (a
+    3 x 3 pattern), so that the positions heard at a place are not all alike."""
+    A, B = [-2.0, 0.0], [2.0, 0.0]
+    state = model.init_state(R, device=torch.device("cpu"), dtype=DTYPE)
+    n_ci, stats, genealogy = state.n_ci, state.stats, Genealogy()
+    eye = torch.eye(3, dtype=DTYPE)
+    half = torch.arange(R) < R // 2
+    at_a = torch.where(half[:, None], eye[0], eye[1])  # kitchen | bedroom, per particle
+    concept_a = torch.where(half, 0, 2)
+    toilet, one = eye[2].expand(R, 3), torch.ones(R, dtype=torch.long)
+    visits = [(A, at_a, concept_a, 0)] * 2 + [(B, toilet, one, 1)] * at_b
+    for n, (position, words, concept, k) in enumerate(visits):
+        x = torch.tensor([position], dtype=DTYPE)  # [1, 2]
+        if spread:
+            x = x + spread * torch.tensor([[n % 3 - 1.0, n // 3 % 3 - 1.0]], dtype=DTYPE)
+        slot = torch.full((R,), k)
+        n_ci, stats = model.assign(n_ci, stats, {"position": x, "words": words}, concept, slot)
+        genealogy = genealogy.append(concept, slot)
+    return ParticleState(
+        n_ci=n_ci,
+        stats=stats,
+        log_weights=torch.zeros(R, dtype=DTYPE),
+        log_evidence=torch.zeros((), dtype=DTYPE),
+        genealogy=genealogy,
+    )
+
+
 def joint_support(model: SpatialConceptModel, given: Sequence[str]) -> list[dict[str, Tensor]]:
     """Every joint value of the sampled modalities, each ``{name: [*event]}``."""
     sampled = [c for c in model.components if c.name not in given]

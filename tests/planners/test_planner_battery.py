@@ -30,10 +30,10 @@ import dataclasses
 
 import pytest
 import torch
-from planner_reference import CANDIDATES, DTYPE, OBSERVATIONS, tiny_model
+from planner_reference import CANDIDATES, DTYPE, OBSERVATIONS, disputed_state, tiny_model
 
 from spcoae_torch.engine import ParticleFilter
-from spcoae_torch.engine.particles import Genealogy, ParticleState
+from spcoae_torch.engine.particles import ParticleState
 from spcoae_torch.planners import (
     EntropyPlanner,
     IGMin,
@@ -223,37 +223,10 @@ def test_utilities_have_one_distribution_whatever_the_order_of_the_particles(pla
 
 
 # -- a toy with a known answer --------------------------------------------------------------------
-def disputed_place_state(model, R: int = 20) -> ParticleState:
-    """Half the particles heard "kitchen" twice at A, half "bedroom" (in another concept); all
-    heard "toilet" eight times at B: the particles disagree about the words at A only."""
-    A, B = [-2.0, 0.0], [2.0, 0.0]
-    state = model.init_state(R, device=torch.device("cpu"), dtype=DTYPE)
-    n_ci, stats, genealogy = state.n_ci, state.stats, Genealogy()
-    eye = torch.eye(3, dtype=DTYPE)
-    half = torch.arange(R) < R // 2
-    at_a = torch.where(half[:, None], eye[0], eye[1])  # kitchen | bedroom, per particle
-    concept_a = torch.where(half, 0, 2)
-    toilet, one = eye[2].expand(R, 3), torch.ones(R, dtype=torch.long)
-    visits = [(A, at_a, concept_a, 0)] * 2 + [(B, toilet, one, 1)] * 8
-    for n, (position, words, concept, k) in enumerate(visits):
-        spread = 0.3 * torch.tensor([[n % 3 - 1.0, n // 3 % 3 - 1.0]], dtype=DTYPE)
-        encoded = {"position": torch.tensor([position], dtype=DTYPE) + spread, "words": words}
-        slot = torch.full((R,), k)
-        n_ci, stats = model.assign(n_ci, stats, encoded, concept, slot)
-        genealogy = genealogy.append(concept, slot)
-    return ParticleState(
-        n_ci=n_ci,
-        stats=stats,
-        log_weights=torch.zeros(R, dtype=DTYPE),
-        log_evidence=torch.zeros((), dtype=DTYPE),
-        genealogy=genealogy,
-    )
-
-
 @pytest.fixture(scope="module")
 def toy():
     model = tiny_model()
-    return model, disputed_place_state(model)
+    return model, disputed_state(model, at_b=8, spread=0.3)
 
 
 def test_a_toy_with_a_known_answer(planner, toy):

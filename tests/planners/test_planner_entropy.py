@@ -8,11 +8,17 @@ import math
 import numpy as np
 import pytest
 import torch
-from planner_reference import DTYPE, WORDS, enumerated_state, filtered_state, tiny_model
+from planner_reference import (
+    DTYPE,
+    WORDS,
+    disputed_state,
+    enumerated_state,
+    filtered_state,
+    tiny_model,
+)
 from scipy.stats import spearmanr
 
 from spcoae_torch.engine import ParticleFilter
-from spcoae_torch.engine.particles import Genealogy, ParticleState
 from spcoae_torch.planners import EntropyPlanner, InformationGain
 from spcoae_torch.planners.entropy import grouped_entropy, history_groups, prior_entropy_change
 
@@ -191,39 +197,10 @@ def test_sampling_mode_agrees_with_exact_mode(small, assignment):
     assert (z.abs() < 3).all(), z
 
 
-def two_hypotheses_state(model, R: int = 20):
-    """Half the particles heard "kitchen" twice at A, half "bedroom" (another concept); all
-    heard "toilet" twice at B. The particles disagree only about the words at A."""
-    A, B = [-2.0, 0.0], [2.0, 0.0]
-    state = model.init_state(R, device=torch.device("cpu"), dtype=DTYPE)
-    n_ci, stats, genealogy = state.n_ci, state.stats, Genealogy()
-    eye = torch.eye(3, dtype=DTYPE)
-    half = torch.arange(R) < R // 2
-    at_a = torch.where(half[:, None], eye[0], eye[1])  # kitchen | bedroom, per particle
-    concept_a = torch.where(half, 0, 2)
-    for position, words, concept, k in [
-        (A, at_a, concept_a, 0),
-        (A, at_a, concept_a, 0),
-        (B, eye[2].expand(R, 3), torch.ones(R, dtype=torch.long), 1),
-        (B, eye[2].expand(R, 3), torch.ones(R, dtype=torch.long), 1),
-    ]:
-        encoded = {"position": torch.tensor([position], dtype=DTYPE), "words": words}
-        slot = torch.full((R,), k)
-        n_ci, stats = model.assign(n_ci, stats, encoded, concept, slot)
-        genealogy = genealogy.append(concept, slot)
-    return ParticleState(
-        n_ci=n_ci,
-        stats=stats,
-        log_weights=torch.zeros(R, dtype=DTYPE),
-        log_evidence=torch.zeros((), dtype=DTYPE),
-        genealogy=genealogy,
-    )
-
-
 def test_both_algorithms_choose_the_disputed_place():
     """A toy with a clear answer: only at A do the particles disagree about the words."""
     model = tiny_model()
-    state = two_hypotheses_state(model)
+    state = disputed_state(model)  # "toilet" twice at B
     candidates = {"position": torch.tensor([[2.0, 0.0], [-2.0, 0.0], [0.0, 5.0]], dtype=DTYPE)}
     generator = torch.Generator().manual_seed(0)
     ig = InformationGain().score(model, state, candidates, generator=generator).utilities
