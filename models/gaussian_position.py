@@ -115,15 +115,37 @@ class GaussianPosition(Component):
             self._prior_cache[key] = (m0, self.V0.to(like) + self.kappa0 * torch.outer(m0, m0))
         return self._prior_cache[key]
 
-    def predictive(self, stats: Stats) -> dist.MultivariateStudentT:
-        """The Student-t posterior predictive of every slot, batch shape ``[.., R, S]``."""
+    def student_t(self, stats: Stats) -> tuple[Tensor, Tensor, Tensor]:
+        """``(df [.., S], loc [.., S, D], scale_tril [.., S, D, D])`` of every slot's Student-t
+        predictive (Eq. (x_n)): df = ν_k − D + 1, loc = m_k, scale = V_k (κ_k + 1) / (κ_k df)."""
         m, kappa, V, nu = self.niw_posterior(stats)
         df = nu - self.dim + 1
         scale = V * ((kappa + 1) / (kappa * df))[..., None, None]
-        return dist.MultivariateStudentT(df, m, cholesky(scale), validate_args=False)
+        return df, m, cholesky(scale)
+
+    def predictive(self, stats: Stats) -> dist.MultivariateStudentT:
+        """The Student-t posterior predictive of every slot, batch shape ``[.., R, S]``."""
+        return dist.MultivariateStudentT(*self.student_t(stats), validate_args=False)
 
     def log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
-        return self.predictive(stats).log_prob(x.unsqueeze(-2))
+        """``log St(x | m_k, scale_k, df_k)`` of ``x [*B, R|1, D]`` in every slot: ``[*B, R, K]``.
+
+        The same arithmetic as Pyro's ``MultivariateStudentT.log_prob``, but the normaliser
+        and the Cholesky factor are computed once per slot ``[R, K]`` instead of once per
+        broadcast element ``[*B, R, K]`` (the candidates of a planner or of the padded ARI),
+        and the triangular solve of :func:`mahalanobis` is batched over those elements.
+        """
+        df, loc, tril = self.student_t(stats)
+        D = self.dim
+        log_norm = (
+            tril.diagonal(dim1=-2, dim2=-1).log().sum(-1)
+            + 0.5 * D * df.log()
+            + 0.5 * D * math.log(math.pi)
+            + torch.lgamma(0.5 * df)
+            - torch.lgamma(0.5 * (df + D))
+        )
+        distance = mahalanobis(tril, loc, x.unsqueeze(-2))
+        return -0.5 * (df + D) * torch.log1p(distance / df) - log_norm
 
     def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         onehot = one_hot_slots(slot, stats["n"].shape[-1], stats["n"].dtype)  # [*B, R, K]
@@ -202,6 +224,30 @@ class GaussianPosition(Component):
             - 0.5 * D * torch.log(kappa)
             - 0.5 * e_logdet_precision
         )
+
+
+def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor) -> Tensor:
+    """``‖L⁻¹ (x − μ)‖²`` for lower-triangular ``tril [*S, D, D]``, ``loc [*S, D]`` and
+    ``x [*B, *S|1, D]`` broadcast against ``loc``: ``[*B, *S]``.
+
+    Forward substitution in closed form when ``D == 2`` (one coordinate at a time, with no
+    ``[*B, *S, D]`` difference tensor); otherwise one LAPACK solve per factor with the ``B``
+    leading elements as its right-hand sides (not ``B`` solves per factor).
+    """
+    if tril.shape[-1] == 2:
+        y1 = (x[..., 0] - loc[..., 0]) / tril[..., 0, 0]
+        y2 = (x[..., 1] - loc[..., 1] - tril[..., 1, 0] * y1) / tril[..., 1, 1]
+        return y1.pow(2) + y2.pow(2)
+    diff = x - loc
+    slots = tril.shape[:-2]
+    lead = diff.shape[: diff.dim() - 1 - len(slots)]
+    if diff.shape[len(lead) : -1] != slots:  # the slots broadcast against the batch: expand
+        tril = tril.expand(*diff.shape[:-1], *tril.shape[-2:])
+        solved = torch.linalg.solve_triangular(tril, diff.unsqueeze(-1), upper=False)
+        return solved.squeeze(-1).pow(2).sum(-1)
+    columns = diff.reshape(-1, *slots, diff.shape[-1]).movedim(0, -1)  # [*S, D, prod(B)]
+    solved = torch.linalg.solve_triangular(tril, columns, upper=False)
+    return solved.pow(2).sum(-2).movedim(-1, 0).reshape(diff.shape[:-1])
 
 
 def cholesky(matrix: Tensor) -> Tensor:
