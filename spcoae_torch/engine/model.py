@@ -10,7 +10,7 @@ the position axis, and adds the prior over (C, i). That sum is the log of the te
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import Any, Literal
 
 import torch
 from torch import Tensor
@@ -116,14 +116,8 @@ class SpatialConceptModel:
         position: Tensor,
     ) -> tuple[Tensor, dict[str, Stats]]:
         """Add an observation to concept ``concept [*B, R]`` and position ``position [*B, R]``."""
-        flat = torch.nn.functional.one_hot(concept * self.K + position, self.L * self.K)
-        n_ci = n_ci + flat.to(n_ci.dtype).unflatten(-1, (self.L, self.K))
-        new_stats = dict(stats)
-        for c in self.components:
-            if c.name in encoded:
-                slot = concept if c.attach == "C" else position
-                new_stats[c.name] = c.update(stats[c.name], encoded[c.name], slot)
-        return n_ci, new_stats
+        n_ci = n_ci + self.prior.cells(concept, position, n_ci.dtype)
+        return n_ci, self._per_component("update", stats, encoded, concept, position)
 
     def remove(
         self,
@@ -138,12 +132,25 @@ class SpatialConceptModel:
         :meth:`~spcoae_torch.models.base.Component.remove`). Afterwards :meth:`log_joint` of
         that observation is the filter's q̃ of Eq. (qn) with the observation left out."""
         n_ci = n_ci - self.prior.cells(concept, position, n_ci.dtype)
+        return n_ci, self._per_component("remove", stats, encoded, concept, position)
+
+    def _per_component(
+        self,
+        change: Literal["update", "remove"],
+        stats: Mapping[str, Stats],
+        encoded: Encoded,
+        concept: Tensor,
+        position: Tensor,
+    ) -> dict[str, Stats]:
+        """``stats`` after ``change`` (the component's ``update`` or ``remove``) of every
+        observed component's encoded value at its slot: ``concept [*B, R]`` for a component on
+        ``C``, ``position [*B, R]`` for one on ``i``."""
         new_stats = dict(stats)
         for c in self.components:
             if c.name in encoded:
                 slot = concept if c.attach == "C" else position
-                new_stats[c.name] = c.remove(stats[c.name], encoded[c.name], slot)
-        return n_ci, new_stats
+                new_stats[c.name] = getattr(c, change)(stats[c.name], encoded[c.name], slot)
+        return new_stats
 
     # -- parameters ----------------------------------------------------------------------------
     def posterior_means(self, state: ParticleState) -> dict[str, Tensor]:
