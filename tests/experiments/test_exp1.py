@@ -11,6 +11,7 @@ import os
 import numpy as np
 import pytest
 import torch
+from miniature import rows_of, run_once
 from scipy import stats as scipy_stats
 
 from spcoae_torch.cli import main
@@ -28,17 +29,9 @@ MINI = dict(
 )
 
 
-def rows_of(path):
-    with open(path, newline="", encoding="utf-8") as handle:
-        return list(csv.DictReader(handle))
-
-
 @pytest.fixture(scope="module")
 def mini(tmp_path_factory):
-    torch.set_num_threads(1)
-    out = tmp_path_factory.mktemp("exp1")
-    table = run_exp1(out, **MINI)
-    return out, table
+    return run_once(tmp_path_factory, "exp1", run_exp1, **MINI)
 
 
 def test_every_output_is_written(mini):

@@ -3,11 +3,11 @@ every output, the table's columns, the patterns' R and J, and the paper's letter
 
 from __future__ import annotations
 
-import csv
 import json
 
 import pytest
 import torch
+from miniature import rows_of, run_once
 
 from spcoae_torch.cli import main
 from spcoae_torch.errors import UserError
@@ -16,16 +16,9 @@ from spcoae_torch.experiments.prelim import PATTERNS, TABLE_COLUMNS, parse_patte
 MINI = dict(home="default:11", patterns="C,G,H", trials=2, steps=5, progress=False)
 
 
-def rows_of(path):
-    with open(path, newline="", encoding="utf-8") as handle:
-        return list(csv.DictReader(handle))
-
-
 @pytest.fixture(scope="module")
 def mini(tmp_path_factory):
-    torch.set_num_threads(1)
-    out = tmp_path_factory.mktemp("prelim")
-    return out, run_prelim(out, **MINI)
+    return run_once(tmp_path_factory, "prelim", run_prelim, **MINI)
 
 
 def test_every_output_is_written(mini):
