@@ -46,9 +46,12 @@ once ``x_a`` is added, the target's log weight of unit ``m`` is
 
     p_r(s_t | x_t; cell, s_a) = Σ_{m≠m*} π'_t[m] p(s_t | m, Z^r) + π'_t[m*] p(s_t | m* ∪ s_a, Z^r).
 
-A *triple* ``n = (a, r, cell)`` has mass ``μ_n = w_r p_r(cell | x_a)``; triples with
-``μ_n < prune`` are left out (the kept mass is renormalised per candidate; it changes ``P``
-by at most the mass left out, ``< prune · D L K``; ``prune=0`` keeps all).
+A *triple* ``n = (a, r, cell)`` has mass ``μ_n = w_r p_r(cell | x_a)`` (``Σ_n μ_n = 1`` per
+candidate). ``prune`` is a mass budget: each candidate's lightest triples whose masses sum to
+at most ``prune`` are left out and the rest renormalised, so every ``P(s_a, s_t)`` moves by at
+most ``prune`` in total variation (``prune=0`` keeps all). Most cells are the empty position
+distributions' (a broad prior predictive): at Experiment I scale the default ``1e-3`` keeps
+about one triple in 50 (benchmarks/decision.py).
 
 - ``mode="exact"`` (a finite support of ``V`` values for the sampled modalities: the
   vocabulary, ``V = G``, for one-word utterances) sums over ``s_a`` and ``s_t``:
@@ -66,7 +69,8 @@ by at most the mass left out, ``< prune · D L K``; ``prune=0`` keeps all).
   the updated slot). Each draw adds ``log P(s_a, s_t) − log P(s_a) − log P(s_t)`` with the
   three mixtures summed exactly over the kept triples: ``P(s_t) = Σ_n μ_n [Q_n(t, s_t) +
   π'_{n,t}[m*] p(s_t | m*_n)]`` (the second answer's marginal is the slot's predictive, by
-  exchangeability), so the estimate is unbiased given the particles. Cost
+  exchangeability), so the estimate is unbiased given the particles (a draw of a left-out
+  cell counts 0: a bias of at most ``prune`` times the largest term). Cost
   ``O(N T (L + K) + A D J (N_a M + U E))`` with ``N_a`` kept triples per candidate, ``U``
   distinct units, ``E`` the elements of one pseudo-observation (``G`` for a bag of words).
 - ``mode="auto"`` (default): exact when there is a finite support of at most ``max_support``
@@ -173,7 +177,8 @@ class ExpectedPredictiveInformationGain(Planner):
             *event]`` target values.
         max_targets: score against a fixed random subset of this many targets (``None``: all).
         target_seed: the seed of that subset.
-        prune: leave out the (candidate, particle, cell) triples of mass below this.
+        prune: leave out each candidate's lightest (particle, cell) triples of total mass at
+            most this (module docstring).
         max_support: the largest joint support enumerated.
         max_elements: bound on the elements of the chunked intermediate tensors.
     """
@@ -188,7 +193,7 @@ class ExpectedPredictiveInformationGain(Planner):
         targets: str | Mapping[str, Tensor] = "unvisited",
         max_targets: int | None = None,
         target_seed: int = 0,
-        prune: float = 1e-12,
+        prune: float = 1e-3,
         max_support: int = 4096,
         max_elements: int = MAX_ELEMENTS,
     ) -> None:
@@ -411,8 +416,9 @@ class EPIGProblem:
     # -- triples -----------------------------------------------------------------------------------
     def chunks(self, extra: int = 0) -> list[tuple[int, int, Tensor, Tensor]]:
         """``(a0, a1, log p_d(cell | x_a) [A_c, D, M O], kept [A_c, D, M O])`` per chunk of
-        candidates whose kept triples (``w_d p_d(cell | x_a) >= prune``) fit ``max_elements``
-        with ``T max(M, O)`` elements (and ``extra``) each, at least one candidate a chunk."""
+        candidates whose kept triples (all but the lightest, of mass ``<= prune``) fit
+        ``max_elements`` with ``T max(M, O)`` elements (and ``extra``) each, at least one
+        candidate a chunk."""
         A, budget = self.inputs.num_candidates, self.planner.max_elements
         log_w = self.weights.log()[:, None]
         step = max(1, min(A, budget // max(1, self.D * self.units.logit_width)))
@@ -421,8 +427,8 @@ class EPIGProblem:
             chunk = {name: x[a0 : a0 + step] for name, x in self.inputs.candidates.items()}
             lam = self._log_terms(chunk).flatten(-2)  # [A_c, D, C]
             logs.append(lam - torch.logsumexp(lam, -1, keepdim=True))
-        log_post = torch.cat(logs)
-        kept = (log_post + log_w).exp() >= self.planner.prune
+        log_post = self._merge_alike(torch.cat(logs))
+        kept = _heaviest(log_post + log_w, self.planner.prune) & (log_post > -torch.inf)
         width = self.T * max(self.M, self.O) + extra
         counts = kept.flatten(1).sum(-1).tolist()
         out, a0 = [], 0
@@ -434,6 +440,28 @@ class EPIGProblem:
             out.append((a0, a1, log_post[a0:a1], kept[a0:a1]))
             a0 = a1
         return out
+
+    def _merge_alike(self, log_post: Tensor) -> Tensor:
+        """``log p_d(cell | x_a)`` ``[A, D, M O]`` with each class of alike cells merged into
+        its first cell (the others ``-inf``).
+
+        Two rows (units) of a particle are alike when their counts and the distinct slots of
+        every component on the units' index are; two columns likewise on the other index
+        (the empty slots, typically). Swapping alike rows (or columns) leaves the particle
+        as it is, so the observation in either cell gives the same updated predictives: the
+        cells' masses add up in one triple."""
+        n = self.units.split(self.state.n_ci)  # [D, M, O]
+        ids = {c.name: self.tables.slots[c.name].inverse for c in self.inputs.model.components}
+        on_m = [ids[c.name] for c in self.inputs.model.components if c.attach == self.units.name]
+        on_o = [ids[c.name] for c in self.inputs.model.components if c.attach != self.units.name]
+        rows = _first_alike(torch.cat([n, *[i.unsqueeze(-1).to(n.dtype) for i in on_m]], -1))
+        cols = _first_alike(
+            torch.cat([n.transpose(1, 2), *[i.unsqueeze(-1).to(n.dtype) for i in on_o]], -1)
+        )
+        first = (rows[:, :, None] * self.O + cols[:, None, :]).flatten(1)  # [D, M O]
+        mass = log_post.exp()
+        merged = torch.zeros_like(mass).scatter_add_(2, first.expand_as(mass), mass)
+        return merged.log()
 
     def triples(self, a0: int, a1: int, log_post: Tensor, kept: Tensor) -> Triples:
         """The kept triples of candidates ``a0:a1`` with their target unit weights ``G``."""
@@ -601,6 +629,23 @@ class EPIGProblem:
         return total.index_add_(0, a_of, torch.where(weight > 0, term, torch.zeros_like(term)))
 
 
+def _first_alike(keys: Tensor) -> Tensor:
+    """``keys [D, S, F]`` -> ``[D, S]``: the first slot of each particle whose key equals the
+    slot's."""
+    equal = (keys[:, :, None] == keys[:, None, :]).all(-1)  # [D, S, S]
+    return equal.to(torch.uint8).argmax(-1)
+
+
+def _heaviest(log_mass: Tensor, budget: float) -> Tensor:
+    """``[A, D, C]`` bool: each candidate's triples but the lightest, whose masses ``exp(
+    log_mass)`` (summing to 1 per candidate) sum to at most ``budget``."""
+    mass = log_mass.exp().flatten(1)
+    order = torch.argsort(mass, dim=1)
+    light = mass.gather(1, order).cumsum(1) <= budget
+    kept = torch.ones_like(light).scatter_(1, order, ~light)
+    return kept.reshape(log_mass.shape)
+
+
 def _mutual_information(joint: Tensor) -> Tensor:
     """``I(S_a; S_t)`` of the unnormalised joint ``[*B, V_a, V_t]`` per row: ``[*B]``."""
     joint = joint / joint.sum((-2, -1), keepdim=True)
@@ -641,8 +686,8 @@ class EPIGOptions:
         spec="max_targets",
     )
     prune: float = option(
-        1e-12,
-        "leave out (candidate, particle, cell) triples of smaller mass",
+        1e-3,
+        "leave out each candidate's lightest (particle, cell) triples of this total mass",
         spec="prune",
         cli=False,
     )
