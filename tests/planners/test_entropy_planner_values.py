@@ -26,7 +26,14 @@ import math
 import numpy as np
 import pytest
 import torch
-from planner_reference import DTYPE, WORDS, filtered_state, observed_lengths, tiny_model
+from planner_reference import (
+    DTYPE,
+    WORDS,
+    enumerated_state,
+    filtered_state,
+    observed_lengths,
+    tiny_model,
+)
 from test_planner_entropy import literal_entropy_after, random_observations
 
 from spcoae_torch.engine import ParticleFilter
@@ -368,3 +375,32 @@ def test_the_generator_alone_decides_the_draws(weighted, options):
         )
     assert torch.equal(runs[0], runs[1])
     assert not torch.equal(runs[0], runs[2])
+
+
+def test_without_parameters_a_sampled_assignment_of_distinct_histories_is_excluded():
+    """Every particle its own history: each sampled key (history, l, k) is distinct whatever is
+    drawn, so without Θ the sampled assignment's entropy is that of the histories alone, the
+    ``exclude`` value, at every seed (exact mode over the words)."""
+    model = tiny_model()
+    observations, candidates = random_observations(1, N=2)
+    state = enumerated_state(model, observations)  # 81 distinct histories
+    cand = {"position": candidates[:3]}
+    exclude = EntropyPlanner(mode="exact", assignment="exclude", parameters=False)
+    sample = EntropyPlanner(mode="exact", assignment="sample", parameters=False)
+    expected = exclude.score(model, state, cand).utilities
+    for seed in range(3):
+        got = sample.score(model, state, cand, generator=torch.Generator().manual_seed(seed))
+        torch.testing.assert_close(got.utilities, expected, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("max_elements", [600, 1500])
+def test_chunks_of_several_candidates_give_the_same_exact_value(weighted, max_elements):
+    """Ten candidates in chunks of two or five (max_elements // (R L K)): each chunk's rows."""
+    model, state, weights, _ = weighted
+    _, candidates = random_observations(3, N=6)
+    cand = {"position": candidates}
+    planner = EntropyPlanner(mode="exact", assignment="marginal")
+    whole = planner.score(model, state, cand, weights=weights).utilities
+    chunked = EntropyPlanner(mode="exact", assignment="marginal", max_elements=max_elements)
+    got = chunked.score(model, state, cand, weights=weights).utilities
+    torch.testing.assert_close(got, whole, rtol=1e-12, atol=1e-12)
