@@ -71,6 +71,18 @@ def covariance_ellipse(mean: np.ndarray, cov: np.ndarray, scale: float = 2.0, **
     return Ellipse(mean, width, height, angle=angle, **kw)
 
 
+def _frame(ax: plt.Axes, occupancy: OccupancyMap, title: str) -> None:
+    """Show the known part of ``occupancy`` (:func:`known_bounds`) at equal scale, in metres,
+    under ``title``: the frame of :func:`draw_learned` and :func:`draw_density`."""
+    x0, x1, y0, y1 = known_bounds(occupancy)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    ax.set_aspect("equal")
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
 #: The edge width of a candidate's mark in :func:`draw_learned` (and its legend), and of a
 #: visited candidate's.
 _EDGE, _VISITED_EDGE = 0.3, 1.4
@@ -131,13 +143,7 @@ def draw_learned(
     if path is not None and len(path) > 1:
         ax.plot(path[:, 0], path[:, 1], "-", color="#d62728", lw=0.8, alpha=0.7, zorder=2)
         ax.plot(*path[-1], "o", color="#d62728", ms=6, zorder=6)
-    x0, x1, y0, y1 = known_bounds(env.map)
-    ax.set_xlim(x0, x1)
-    ax.set_ylim(y0, y1)
-    ax.set_aspect("equal")
-    ax.set_title(title, fontsize=9)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    _frame(ax, env.map, title)
     if legend:
         ax.legend(
             handles=learned_legend(visited is not None, path is not None and len(path) > 0),
@@ -232,13 +238,7 @@ def draw_density(
         ax.plot(
             *goal, marker="*", ms=14, color="#ff7f0e", mec="black", ls="", zorder=6, label="goal"
         )
-    x_lo, x_hi, y_lo, y_hi = known_bounds(occupancy)
-    ax.set_xlim(x_lo, x_hi)
-    ax.set_ylim(y_lo, y_hi)
-    ax.set_aspect("equal")
-    ax.set_title(title, fontsize=9)
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    _frame(ax, occupancy, title)
     if goal is not None or candidates is not None:
         ax.legend(
             loc="upper center", bbox_to_anchor=(0.5, -0.09), ncol=2, fontsize=7, frameon=False
