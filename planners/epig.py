@@ -439,7 +439,25 @@ class EPIGProblem:
                 a1 += 1
             out.append((a0, a1, log_post[a0:a1], kept[a0:a1]))
             a0 = a1
+        self._prepare_pairs(kept.any(0))
         return out
+
+    def _prepare_pairs(self, used: Tensor) -> None:
+        """The target terms of every (particle, cell) pair that some candidate keeps (``used
+        [D, M O]``), which do not depend on the candidate: ``pair_col [P, T, M]`` =
+        ``Λ_t[m, o*] + κ[m, o*]`` and ``pair_row [P, T]`` = ``LSE_{o≠o*} (Λ_t[m*, o] +
+        κ[m*, o])``; ``pair_index [D, M O]`` (−1 where unused)."""
+        d, c = used.nonzero(as_tuple=True)
+        P = d.shape[0]
+        self.pair_index = torch.full(used.shape, -1, dtype=torch.long, device=used.device)
+        self.pair_index[d, c] = torch.arange(P, device=used.device)
+        m, o = c // self.O, c % self.O
+        kappa = self.kappa[d, c]  # [P, M, O]
+        rows = torch.arange(P, device=used.device)
+        self.pair_col = self.lam_by_o[d, o] + kappa.transpose(1, 2)[rows, o][:, None]
+        row = self.lam_by_m[d, m] + kappa[rows, m][:, None]  # [P, T, O]
+        other = torch.arange(self.O, device=used.device)[None, None, :] != o[:, None, None]
+        self.pair_row = torch.logsumexp(row.masked_fill(~other, -torch.inf), -1)
 
     def _merge_alike(self, log_post: Tensor) -> Tensor:
         """``log p_d(cell | x_a)`` ``[A, D, M O]`` with each class of alike cells merged into
@@ -475,21 +493,16 @@ class EPIGProblem:
         log_mass = mass - (total.log()[a] + shift)
         m, o = c // O, c % O
         chunk = {name: x[a0:a1] for name, x in self.inputs.candidates.items()}
-        kappa = self.kappa[d, c]  # [N, M, O]
-        col = self.lam_by_o[d, o] + kappa.transpose(1, 2)[torch.arange(d.shape[0]), o][:, None]
+        pair = self.pair_index[d, c]
+        col = self.pair_col[pair]  # Λ_t[m, o*] + κ[m, o*]: [N, T, M]
         for change, inverse in self._given_change(chunk, "o"):
-            col = col + change.permute(1, 2, 0)[a, inverse[d, o]].unsqueeze(-1)
-        # col = Λ_t[m, o*] + κ[m, o*] + ΔO: [N, T, M]
-        row = self.lam_by_m[d, m] + kappa[torch.arange(d.shape[0]), m][:, None]  # [N, T, O]
-        row = row.masked_fill(
-            torch.arange(O, device=o.device)[None, None, :] == o[:, None, None], -torch.inf
-        )
+            col = col + change.permute(1, 2, 0)[a, inverse[d, o]].unsqueeze(-1)  # + ΔO
         G = torch.logaddexp(self.rest_by_o[d, o], col)  # [N, T, M]
         m_index = m[:, None, None].expand(-1, self.T, 1)
-        own = torch.logaddexp(torch.logsumexp(row, -1), col.gather(-1, m_index)[..., 0])
+        own = torch.logaddexp(self.pair_row[pair], col.gather(-1, m_index)[..., 0])
         for change, inverse in self._given_change(chunk, "m"):
-            own = own + change.permute(1, 2, 0)[a, inverse[d, m]]
-        G = G.scatter(-1, m_index, own.unsqueeze(-1))
+            own = own + change.permute(1, 2, 0)[a, inverse[d, m]]  # + ΔU
+        G = G.scatter_(-1, m_index, own.unsqueeze(-1))
         units = self.tables.unit_inverse[d]  # [N, M]
         return Triples(a, d, m, o, log_mass, G, units)
 
@@ -505,9 +518,11 @@ class EPIGProblem:
             t = self.triples(a0, a1, log_post, kept)
             pi = softmax(t.G)  # π' [N, T, M]
             own = pi.gather(-1, t.m[:, None, None].expand(-1, self.T, 1))[..., 0]  # [N, T]
-            others = pi.scatter(-1, t.m[:, None, None].expand(-1, self.T, 1), 0.0)
-            q = torch.bmm(others, log_lik.T[t.units].exp())  # Q_n(t, v_t): [N, T, V]
             u_star = t.units.gather(1, t.m[:, None])[:, 0]  # [N]
+            # Q_n(t, v_t) = Σ_{m ≠ m*} π' p(v_t | m): all units, less the own one (absolute
+            # rounding ~1e-16 on probabilities; clamped at 0)
+            q = torch.bmm(pi, log_lik.T[t.units].exp())  # [N, T, V]
+            q = q.sub_(own[:, :, None] * log_lik.T[u_star].exp()[:, None, :]).clamp_(min=0)
             alpha = (t.log_mass[:, None] + log_lik[:, u_star].T).exp()  # μ p(v_a | m*): [N, V]
             after = updated[:, :, u_star].permute(2, 1, 0).exp()  # p(v_t | m* ∪ v_a) [N, V, V]
             size = a1 - a0
