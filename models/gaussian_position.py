@@ -135,8 +135,12 @@ class GaussianPosition(Component):
         broadcast element ``[*B, R, K]`` (the candidates of a planner or of the padded ARI),
         and the triangular solve of :func:`mahalanobis` is batched over those elements.
         """
-        df, loc, tril = self.student_t(stats)
         D = self.dim
+        if x.shape[-1] != D:
+            raise ValueError(
+                f"{self.name}: expected values of dimension {D}, got shape {tuple(x.shape)}"
+            )
+        df, loc, tril = self.student_t(stats)
         log_norm = (
             tril.diagonal(dim1=-2, dim2=-1).log().sum(-1)
             + 0.5 * D * df.log()
