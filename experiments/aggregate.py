@@ -3,9 +3,11 @@
 - ``table.csv`` / ``table.md``: the paper's Table 1, per method the mean and standard
   deviation over all homes and trials of the final ARI of C and of i and of the travel
   distance in cells per step (plus NMS, LSR and seconds per step in the CSV);
-  ``table_by_home.csv``: the same per home. The final ARI is the padded ARI of the last step,
-  over all candidates; after a full run (every candidate visited) it equals the step-by-step
-  ARI. Standard deviations are sample ones (ddof 1).
+  ``table_by_home.csv``: the same per home, with the batch posterior's expected final ARIs of
+  C and i of that home (``ceiling_ari_C``, ``ceiling_ari_i``; :mod:`.ceiling`, also written to
+  ``ceiling.csv``), empty where no run observed every candidate. The final ARI is the padded
+  ARI of the last step, over all candidates; after a full run (every candidate visited) it
+  equals the step-by-step ARI. Standard deviations are sample ones (ddof 1).
 - ``curves.csv`` and ``curves/<home>.png`` per home (by step), ``curves/all.png`` over all
   homes (by percent of the final step): the paper's figure "Evaluation values for each step".
 - ``efficiency.png`` and ``stats.csv``: box plots of NMS and LSR of C and i over all runs,
@@ -31,6 +33,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from spcoae_torch.experiments.ceiling import (  # noqa: E402
+    DEFAULT_CEILING,
+    CeilingSettings,
+    write_ceilings,
+)
 from spcoae_torch.experiments.curves import METRICS, curve_columns, curve_rows, curves_figure  # noqa: E402
 from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density, Home, quiet_environment  # noqa: E402
 from spcoae_torch.experiments.methods import Method  # noqa: E402
@@ -58,6 +65,8 @@ TABLE_KEYS = (
 TABLE_COLUMNS = ["method", "label", "runs", "homes"] + [
     f"{stem}_{s}" for _, stem in TABLE_KEYS for s in ("mean", "std")
 ]
+#: The batch posterior's columns of ``table_by_home.csv``.
+CEILING_KEYS = ("ceiling_ari_C", "ceiling_ari_i")
 #: Keys tested pairwise in ``stats.csv``: the box plots' then the table's.
 TESTED = (*BOXES, "ari_C_padded", "ari_i_padded", "travel_cells_per_step")
 
@@ -101,17 +110,26 @@ def table_markdown(rows: Sequence[dict], title: str = "") -> str:
     return "\n".join(lines).lstrip("\n") + "\n"
 
 
-def write_tables(results, methods, homes, out: Path) -> list[dict]:
-    """``table.csv``, ``table.md`` and ``table_by_home.csv``; returns the table's rows."""
+def write_tables(results, methods, homes, out: Path, ceilings: dict[str, dict]) -> list[dict]:
+    """``table.csv``, ``table.md`` and ``table_by_home.csv`` (with each home's ``ceilings``
+    row); returns the table's rows."""
     rows = table_rows(results, methods)
     write_csv(out / "table.csv", rows, TABLE_COLUMNS)
     title = f"Final values, mean (standard deviation) over {len(homes)} home(s) and their trials"
     (out / "table.md").write_text(table_markdown(rows, title), encoding="utf-8")
     by_home = []
     for home in homes:
+        ceiling = ceilings.get(home.name, {})
         for row in table_rows(select(results, home=home.name), methods):
-            by_home.append({"home": home.name, **row})
-    write_csv(out / "table_by_home.csv", by_home, ["home", *TABLE_COLUMNS])
+            by_home.append(
+                {
+                    "home": home.name,
+                    **row,
+                    "ceiling_ari_C": ceiling.get("expected_ari_C"),
+                    "ceiling_ari_i": ceiling.get("expected_ari_i"),
+                }
+            )
+    write_csv(out / "table_by_home.csv", by_home, ["home", *TABLE_COLUMNS, *CEILING_KEYS])
     return rows
 
 
@@ -181,11 +199,14 @@ def aggregate(
     mode: str = "grid",
     pictures: bool = True,
     density: Density = PAPERS_DENSITY,
+    ceiling: CeilingSettings | None = DEFAULT_CEILING,
 ) -> list[dict]:
-    """Write every output of Experiment I into ``out``; returns the table's rows."""
+    """Write every output of Experiment I into ``out``; returns the table's rows.
+    ``ceiling=None`` leaves the batch posterior out (no ``ceiling.csv``)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = write_tables(results, methods, homes, out)
+    ceilings = {} if ceiling is None else write_ceilings(list(results), list(homes), out, ceiling)
+    rows = write_tables(results, methods, homes, out, ceilings)
     write_curves(results, methods, homes, out)
     write_efficiency(results, methods, out)
     pairs = place_pair_rows(results, methods, homes, mode, density)

@@ -23,6 +23,7 @@ from typing import Any
 
 from spcoae_torch.errors import UserError
 from spcoae_torch.experiments.aggregate import aggregate
+from spcoae_torch.experiments.ceiling import DEFAULT_CEILING, CeilingSettings
 from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density, Home, resolve_homes
 from spcoae_torch.experiments.methods import PAPER_METHODS, Method, parse_methods
 from spcoae_torch.experiments.runner import Run, run_folder
@@ -91,6 +92,7 @@ def run_exp1(
     pictures: bool = True,
     settings: Sequence[str] = (),
     density: Density = PAPERS_DENSITY,
+    ceiling: CeilingSettings | None = DEFAULT_CEILING,
 ) -> list[dict[str, Any]]:
     """Run (or resume) Experiment I into ``out`` and write its outputs; returns the table rows.
 
@@ -101,6 +103,8 @@ def run_exp1(
     ``workers``, ``threads``, ``address`` and ``gpus_per_run`` say where the runs execute
     (:func:`~spcoae_torch.experiments.runner.run_all`); runs that failed twice are listed in
     ``out/failures.csv`` and raise :class:`~spcoae_torch.experiments.runner.SweepFailed`.
+    ``ceiling`` sets the batch posterior per home (:mod:`~spcoae_torch.experiments.ceiling`);
+    ``None`` leaves it out.
     """
     out = Path(out)
     home_list = resolve_homes(homes) if isinstance(homes, str | Path) else list(homes)
@@ -145,7 +149,14 @@ def run_exp1(
         before_runs=lambda: _check_homes(home_list, mode, density),
     )
     return aggregate(
-        results, method_list, home_list, out, mode=mode, pictures=pictures, density=density
+        results,
+        method_list,
+        home_list,
+        out,
+        mode=mode,
+        pictures=pictures,
+        density=density,
+        ceiling=ceiling,
     )
 
 

@@ -7,9 +7,9 @@ import json
 import pytest
 
 from spcoae_torch.cli.main import main
-from spcoae_torch.cli.posterior import finite, posterior_of_run
 from spcoae_torch.engine.gibbs import log_joint
 from spcoae_torch.engine.observation_log import encode_observations
+from spcoae_torch.exploration.batch_posterior import finite, posterior_of_run
 from spcoae_torch.exploration.session import restore_explorer
 from spcoae_torch.observation import Observation
 

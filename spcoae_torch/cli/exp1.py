@@ -6,6 +6,8 @@ import argparse
 
 from spcoae_torch.cli.options import INTERRUPTED, add_sweep, sweep_of
 from spcoae_torch.envs import MODES
+from spcoae_torch.errors import UserError
+from spcoae_torch.experiments.ceiling import CeilingSettings
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -17,7 +19,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "J=10, eta=0.005, every candidate once). Writes runs/<home>/<method>/trial<k>/, "
         "table.csv/.md (the paper's Table 1), table_by_home.csv, curves.csv and curves/*.png, "
         "efficiency.png and stats.csv (NMS, LSR; Welch's t-test, Bonferroni), and "
-        "pictures/<home>.png. Rerunning resumes: finished runs are not run again. Runs execute "
+        "pictures/<home>.png, and the batch posterior of each home's data set as the ceiling "
+        "(ceiling.csv). Rerunning resumes: finished runs are not run again. Runs execute "
         "in local processes or, with --backend ray, as Ray tasks (on a cluster with --address); "
         "a failed run is tried once more, then listed in failures.csv (exit status 2).",
     )
@@ -43,8 +46,32 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--steps", type=int, default=None, help="cap on steps per run (default: all candidates)"
     )
+    p.add_argument(
+        "--ceiling-sweeps",
+        type=int,
+        default=200,
+        metavar="N",
+        help="sweeps per chain of the batch posterior per home, the ceiling of "
+        "table_by_home.csv and ceiling.csv (default 200; 0 leaves it out)",
+    )
+    p.add_argument(
+        "--ceiling-chains",
+        type=int,
+        default=8,
+        metavar="N",
+        help="chains of the batch posterior, half from the ground truth (default 8)",
+    )
     add_sweep(p, aggregate_help="only write the tables and figures from the runs already finished")
     p.set_defaults(func=run)
+
+
+def ceiling_of(args: argparse.Namespace) -> CeilingSettings | None:
+    """The batch posterior's settings, or ``None`` for ``--ceiling-sweeps 0``."""
+    if args.ceiling_sweeps < 0:
+        raise UserError(f"--ceiling-sweeps must be >= 0, got {args.ceiling_sweeps}")
+    if args.ceiling_sweeps == 0:
+        return None
+    return CeilingSettings(chains=args.ceiling_chains, sweeps=args.ceiling_sweeps)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -61,6 +88,7 @@ def run(args: argparse.Namespace) -> int:
             particles=args.particles,
             pseudo=args.pseudo,
             steps=args.steps,
+            ceiling=ceiling_of(args),
             **sweep,
         )
     except KeyboardInterrupt:
