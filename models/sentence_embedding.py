@@ -24,12 +24,24 @@ cross-validated Gaussian classifier of the room type from ``z``, balanced accura
 PCA keeps what tells the rooms apart, a random projection does not: 0.78 (PCA) against 0.41
 (mean of 5 Gaussian random projections) at ``D = 8``, 0.64 / 0.34 at ``D = 4``, 0.84 / 0.45 at
 ``D = 16``; bathroom against toilet 0.72 against 0.50 (chance) at ``D = 8``. ``D = 8`` is the
-default: double the 4-D accuracy at a quarter of 16-D's ``D²`` cost per slot. In ``z`` the
-six room types have a pooled within-type variance of 0.62 per dimension and their means a
-variance of 0.43 about the corpus mean; the defaults ``V0 = within · (ν0 − D − 1) · I`` (so
-``E[Σ_l] = within · I``, ``within = 0.6``), ``ν0 = D + 2`` (the weakest prior with a finite
-mean of ``Σ``) and ``κ0 = 1`` (the concepts' means spread as much as their sentences) make the
-prior predictive of an empty concept about as wide as the corpus itself.
+default: double the 4-D accuracy at a quarter of 16-D's ``D²`` cost per slot.
+
+The prior. ``V0 = within · (ν0 − D − 1) · I``, so ``E[Σ_l] = within · I``; ``κ0 = 1`` (the
+concepts' means spread as much as their sentences). In ``z`` the six room types have a pooled
+within-type variance of 0.62 per dimension (and their means a variance of 0.43), but a weak
+prior on ``Σ_l`` (``ν0 = D + 2``, ``within = 0.6``) made learning worse than the words alone:
+a concept learns a broad covariance early and then explains every sentence. Measured with the
+filter alone (R = 300, Experiment II's hyperparameters, every candidate of ``flat6`` once in a
+random order with its COCO sentence, seeds 0-5, mean ± sd of the ARI of C / i): words alone
+0.42 ± 0.08 / 0.57 ± 0.10; with the embedding at ``ν0 = D + 2, within = 0.6`` 0.38 / 0.52;
+at ``ν0 = 40``: ``within = 0.4`` 0.44 / 0.58, 0.6: 0.45 / 0.64, 0.8: 0.51 / 0.61, 1.0:
+0.51 / 0.59, 1.5: 0.53 / 0.55; ``ν0 = 100, within = 1`` 0.46 / 0.56; ``D = 4`` (``ν0 =
+40``) and ``D = 16`` (``ν0 = 60``) at ``within = 1`` 0.50 / 0.60 and 0.50 / 0.59. The defaults are
+``ν0 = 5 D`` (a covariance held near its prior: 40 at ``D = 8``) and ``within = 1`` (a
+concept's sentences as varied as the corpus, broader than the measured 0.62: the Gaussian is
+a rough model of caption embeddings, and a broad fixed covariance keeps it from splitting on
+the details a caption adds to its room). The gain over the words alone (0.09 in the ARI of C,
+about two standard errors) is small.
 
 An utterance with no words. The bag of words takes an empty bag as a valid observation whose
 predictive is 1 under every concept and which changes no statistics; an empty sentence is
@@ -123,9 +135,9 @@ class SentenceEmbedding(GaussianPosition):
             words; repeats are ignored): e.g. every caption of the room-sentence corpus.
         dim: ``D``, the dimensions kept (default 8; >= 1, < the number of corpus sentences).
         kappa0: NIW prior pseudo-count of the mean (> 0; default 1).
-        nu0: NIW degrees of freedom (> D − 1; default ``D + 2``).
+        nu0: NIW degrees of freedom (> D − 1; default ``5 D``).
         within: the prior's expected within-concept variance per dimension, in units of the
-            corpus's variance (> 0; default 0.6): ``V0 = within · (ν0 − D − 1) · I`` when
+            corpus's variance (> 0; default 1): ``V0 = within · (ν0 − D − 1) · I`` when
             ``ν0 > D + 1``, else ``within · I``.
         name: the observation key (``"embedding"``).
         attach: ``"C"`` (default) or ``"i"``.
@@ -143,7 +155,7 @@ class SentenceEmbedding(GaussianPosition):
         *,
         kappa0: float = 1.0,
         nu0: float | None = None,
-        within: float = 0.6,
+        within: float = 1.0,
         name: str = "embedding",
         attach: Attachment = "C",
     ) -> None:
@@ -151,7 +163,7 @@ class SentenceEmbedding(GaussianPosition):
             raise ValueError(f"{name}: dim must be an int >= 1, got {dim!r}")
         if not (np.isfinite(within) and within > 0):
             raise ValueError(f"{name}: within must be finite and > 0, got {within!r}")
-        nu0 = dim + 2.0 if nu0 is None else float(nu0)
+        nu0 = 5.0 * dim if nu0 is None else float(nu0)
         V0 = within * (nu0 - dim - 1 if nu0 > dim + 1 else 1.0) * np.eye(dim)
         super().__init__(np.zeros(dim), kappa0, V0, nu0, name=name, attach=attach)
         if isinstance(corpus, str) or not all(isinstance(s, str) for s in corpus):

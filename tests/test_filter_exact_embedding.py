@@ -9,10 +9,10 @@ of words and an empty sentence, which add nothing. Needs the ``[language]`` extr
 encoder); skipped with the reason where it is absent.
 
 Tolerance 0.02 on log Ẑ: over seeds 0-5 at R = 20000 its error had a standard deviation of
-0.0023 (D = 3) and 0.0029 (D = 8), at most 0.0065; the pair probability P(C_1 = C_2) is
-0.9997 and 1.0000 (the bathroom sentences share a concept), within 0.0001 in seeds 0-2. A
-wrong prior moves log Ẑ by more: ``within = 0.7`` by 0.010 (D = 3, below the tolerance) and
-0.23 (D = 8), ``ν0 = D + 3`` by 0.076 (D = 3) and 0.67 (D = 8).
+0.0044 (D = 3) and 0.0039 (D = 8), at most 0.008; the pair probability P(C_1 = C_2) is 0.989
+and 0.998 (the bathroom sentences share a concept), within 0.001 in seeds 0-2. A wrong prior
+moves log Ẑ by more: ``within = 1.1`` instead of 1 by 0.37 (D = 3) and 0.90 (D = 8),
+``ν0 = 5 D + 1`` instead of ``5 D`` by 0.047 and 0.031.
 """
 
 from __future__ import annotations
@@ -52,7 +52,7 @@ def exact(component: SentenceEmbedding, L: int, K: int) -> tuple[float, float]:
     z = component.reduce([SAID[n] for n in heard])  # [4, D]
     D = component.dim
     V0 = component.V0.numpy()
-    assert np.allclose(V0, 0.6 * (component.nu0 - D - 1) * np.eye(D))  # the documented prior
+    assert np.allclose(V0, (component.nu0 - D - 1) * np.eye(D))  # the default prior: within = 1
     for a, (c, _) in enumerate(assignments):
         c_heard = np.array(c)[heard]
         for concept in set(c_heard.tolist()):

@@ -72,9 +72,11 @@ def test_the_reduction_is_the_whitened_pca_of_the_corpus(component):
     np.testing.assert_allclose(np.cov(z.T, bias=True), np.eye(8), atol=1e-10)
 
 
-def test_the_predictive_is_the_multivariate_t_of_scipy(component):
+def test_the_predictive_is_the_multivariate_t_of_scipy():
     # The NIW posterior written out here from its formula, the density from scipy; a wrong
-    # degree of freedom (ν_k − D instead of ν_k − D + 1) would be off by far more.
+    # degree of freedom (ν_k − D instead of ν_k − D + 1) would be off by far more. A small ν0
+    # (D + 2) keeps the degrees of freedom low, where the t is far from a Gaussian.
+    component = SentenceEmbedding(CORPUS, nu0=10.0, within=0.6)
     seen = encode(component, CORPUS[:6])
     stats = component.init_stats(1, 2, device=CPU, dtype=F64)
     slots = torch.tensor([[0], [0], [1], [0], [1], [1]])
