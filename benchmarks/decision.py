@@ -8,6 +8,8 @@ Rows (``--json`` prints them as a JSON list; each row has its parameters and ``m
 - Experiment II scale: A = 53, R = 1000, J = 10, a vocabulary of 200, 8 words per
   pseudo-utterance (the generic path: a bag of words has no small support);
 - Algorithm 3 (``entropy``) at R = 100 beside Algorithm 2 at the same settings;
+- EPIG (``epig``, exact, one word) at A = 150, R = 1000: against every candidate as a target
+  (T = 150, the default), a fixed random subset of 32, and 16 with ``prune=1e-2``;
 - with vision (``VisionFeatures``, 1000 classes, sparse GoogLeNet-like images), the SIGVerse
   teaching mode's scale, A = 160: the IG drawing pseudo-images per particle
   (``sampler="component"``) against the pooled sampler, at R = 100, 300, 1000;
@@ -49,6 +51,7 @@ from spcoae_torch.language.sentences import load_sentences  # noqa: E402
 from spcoae_torch.models import VisionFeatures  # noqa: E402
 from spcoae_torch.models.sentence_embedding import INSTALL  # noqa: E402
 from spcoae_torch.planners import EntropyPlanner, InformationGain, Planner  # noqa: E402
+from spcoae_torch.planners.epig import ExpectedPredictiveInformationGain  # noqa: E402
 from spcoae_torch.planners.tables import PseudoObservationTables  # noqa: E402
 
 COLUMNS = [
@@ -227,6 +230,15 @@ def rows_for(device: torch.device, repeats: int, sweep: bool) -> list[dict[str, 
             device=device, repeats=few, cache=cache,
         )
     )  # fmt: skip
+    epig = dict(A=150, R=1000, J=10, G=10, words=1)
+    for planner, mode in [
+        (ExpectedPredictiveInformationGain(), "exact (T = 150)"),
+        (ExpectedPredictiveInformationGain(max_targets=32), "exact (T = 32)"),
+        (ExpectedPredictiveInformationGain(max_targets=16, prune=1e-2), "exact (T = 16, 1e-2)"),
+    ]:
+        rows.append(
+            time_row(planner, "epig", mode, 1, **epig, device=device, repeats=few, cache=cache)
+        )
     for R, planner, mode in [
         (100, InformationGain(sampler="component"), "sample (Component.sample)"),
         (100, InformationGain(sampler="pooled"), "sample (pooled)"),

@@ -42,21 +42,23 @@ once ``x_a`` is added, the target's log weight of unit ``m`` is
     G[m] = logaddexp(LSE_{o≠o*} Λ_t[m, o],  Λ_t[m, o*] + κ[m, o*] + ΔO)            (m ≠ m*)
     G[m*] = ΔU + logaddexp(LSE_{o≠o*} (Λ_t[m*, o] + κ[m*, o]),  Λ_t[m*, o*] + κ[m*, o*] + ΔO)
 
-(no subtraction of probabilities), ``π'_t = softmax(G)`` does not depend on ``S_a``, and
+(in log space, nothing subtracted), ``π'_t = softmax(G)`` does not depend on ``S_a``, and
 
     p_r(s_t | x_t; cell, s_a) = Σ_{m≠m*} π'_t[m] p(s_t | m, Z^r) + π'_t[m*] p(s_t | m* ∪ s_a, Z^r).
 
 A *triple* ``n = (a, r, cell)`` has mass ``μ_n = w_r p_r(cell | x_a)`` (``Σ_n μ_n = 1`` per
 candidate). ``prune`` is a mass budget: each candidate's lightest triples whose masses sum to
 at most ``prune`` are left out and the rest renormalised, so every ``P(s_a, s_t)`` moves by at
-most ``prune`` in total variation (``prune=0`` keeps all). Most cells are the empty position
-distributions' (a broad prior predictive): at Experiment I scale the default ``1e-3`` keeps
-about one triple in 50 (benchmarks/decision.py).
+most ``prune`` in total variation (``prune=0`` keeps all). Alike cells (rows or columns that a
+symmetry of the particle swaps: the empty slots) are merged first. At Experiment I scale
+(benchmarks/decision.py's state, 33 distinct particles) the default ``1e-3`` keeps 257 of the
+3300 (particle, cell) pairs per candidate.
 
 - ``mode="exact"`` (a finite support of ``V`` values for the sampled modalities: the
   vocabulary, ``V = G``, for one-word utterances) sums over ``s_a`` and ``s_t``:
   ``P[a, t, s_a, s_t] = Σ_n μ_n p(s_a | m*_n) [Q_n(t, s_t) + π'_{n,t}[m*] p(s_t | m*_n ∪ s_a)]``
-  with ``Q_n(t, s_t) = Σ_{m≠m*} π'_{n,t}[m] p(s_t | m)``. Cost
+  with ``Q_n(t, s_t) = Σ_{m≠m*} π'_{n,t}[m] p(s_t | m)`` (all units less the own one:
+  probabilities, so the rounding is absolute, about 1e-16). Cost
   ``O(A D L K + N T (L + K) + N T M V + N T V²)`` for ``N <= A D L K`` kept triples, ``T``
   targets (the first term is the cell posteriors, the second the ``G`` of every triple and
   target, the last two the sums over the support); memory ``O(N_c T max(M V, V²))`` per
