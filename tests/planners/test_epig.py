@@ -21,6 +21,7 @@ from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.engine.concept_prior import ConceptPrior
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.experiments.methods import parse_method
 from spcoae_torch.models.bag_of_words import BagOfWords
 from spcoae_torch.models.gaussian_position import GaussianPosition
 from spcoae_torch.planners import make_planner
@@ -260,3 +261,18 @@ def test_relabelled_particles_are_merged_and_score_alike(setting):
     alone = planner.score(model, pf.state, xy, weights=w).utilities
     mixed = planner.score(model, shuffled, xy, weights=w).utilities
     np.testing.assert_allclose(mixed.numpy(), alone.numpy(), rtol=1e-10)
+
+
+def test_the_method_specs_and_the_planner_configuration():
+    """``epig-cost@eta=…@max_targets=…`` in ``spcoae exp1 --methods``, ``farthest`` with no
+    options; the run configuration builds the planners they name."""
+    method = parse_method("epig-cost@eta=0.001@max_targets=8@mode=sample")
+    values = method.run_config(pseudo=5).planner.values()
+    assert values["epig_eta"] == 0.001 and values["max_targets"] == 8
+    assert values["epig_mode"] == "sample" and values["num_pseudo"] == 5
+    planner = make_planner("epig-cost", **values)
+    assert planner.eta == 0.001 and planner.planner.mode == "sample"
+    assert planner.planner.max_targets == 8 and planner.planner.num_pseudo == 5
+    assert parse_method("farthest").run_config().planner.values() == {}
+    with pytest.raises(ValueError, match="eta must be a finite number"):
+        make_planner("epig-cost", epig_eta=-1.0)
