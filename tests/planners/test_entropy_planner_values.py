@@ -338,7 +338,8 @@ def test_entropy_after_refuses_what_it_cannot_do(weighted):
 def test_with_every_modality_given_every_mode_gives_the_one_update(weighted, assignment):
     """Candidates that give the word too leave nothing to sample: the exact mode (one support
     value), ``J`` per particle and ``per_candidate`` all give ``H_now − H_after(x_a, s_a)``
-    of the literal update, the last as the mean of 3 equal terms (weights 1/3 in float64)."""
+    of the literal update, the last as the mean of 3 equal terms (weights 1/3 in float64), one
+    pseudo-observation per chunk (``max_elements=1``)."""
     model, state, weights, candidates = weighted
     words = torch.eye(len(WORDS), dtype=DTYPE)[[0, 2]]
     given = {"position": candidates, "words": words}
@@ -348,7 +349,7 @@ def test_with_every_modality_given_every_mode_gives_the_one_update(weighted, ass
         if assignment == "exclude":
             after -= float((w_new * -torch.special.xlogy(q, q).sum(-1)).sum())
         expected.append(literal_entropy_now(model, state, weights, True) - after)
-    for options in (dict(mode="exact"), dict(), dict(per_candidate=3)):
+    for options in (dict(mode="exact"), dict(), dict(per_candidate=3, max_elements=1)):
         planner = EntropyPlanner(4, assignment=assignment, normalise=True, **options)
         got = planner.score(model, state, given, weights=weights, generator=torch.Generator())
         np.testing.assert_allclose(got.utilities.numpy(), expected, rtol=1e-12, atol=1e-12)
