@@ -416,11 +416,11 @@ class EPIGProblem:
         return out
 
     # -- triples -----------------------------------------------------------------------------------
-    def chunks(self, extra: int = 0) -> list[tuple[int, int, Tensor, Tensor]]:
+    def chunks(self, extra: int = 0, fixed: int = 0) -> list[tuple[int, int, Tensor, Tensor]]:
         """``(a0, a1, log p_d(cell | x_a) [A_c, D, M O], kept [A_c, D, M O])`` per chunk of
         candidates whose kept triples (all but the lightest, of mass ``<= prune``) fit
-        ``max_elements`` with ``T max(M, O)`` elements (and ``extra``) each, at least one
-        candidate a chunk."""
+        ``max_elements`` at ``T max(M, O) + extra`` elements a triple and ``fixed`` a
+        candidate, at least one candidate a chunk."""
         A, budget = self.inputs.num_candidates, self.planner.max_elements
         log_w = self.weights.log()[:, None]
         step = max(1, min(A, budget // max(1, self.D * self.units.logit_width)))
@@ -432,12 +432,12 @@ class EPIGProblem:
         log_post = self._merge_alike(torch.cat(logs))
         kept = _heaviest(log_post + log_w, self.planner.prune) & (log_post > -torch.inf)
         width = self.T * max(self.M, self.O) + extra
-        counts = kept.flatten(1).sum(-1).tolist()
+        sizes = [n * width + fixed for n in kept.flatten(1).sum(-1).tolist()]
         out, a0 = [], 0
         while a0 < A:
-            a1, total = a0 + 1, counts[a0] * width
-            while a1 < A and total + counts[a1] * width <= budget:
-                total += counts[a1] * width
+            a1, total = a0 + 1, sizes[a0]
+            while a1 < A and total + sizes[a1] <= budget:
+                total += sizes[a1]
                 a1 += 1
             out.append((a0, a1, log_post[a0:a1], kept[a0:a1]))
             a0 = a1
@@ -516,7 +516,9 @@ class EPIGProblem:
         updated = self._updated_units(values, values)  # log p(v_t | u ∪ v_a): [V_t, V_a, U]
         A = self.inputs.num_candidates
         out = torch.empty(A, device=tables.device, dtype=tables.dtype)
-        for a0, a1, log_post, kept in self.chunks():
+        # per triple: π', Q [T, V] and the updated pair [V, V]; per candidate: P [T, V, V]
+        sizes = dict(extra=self.T * V + V * V, fixed=self.T * V * V)
+        for a0, a1, log_post, kept in self.chunks(**sizes):
             t = self.triples(a0, a1, log_post, kept)
             pi = softmax(t.G)  # π' [N, T, M]
             own = pi.gather(-1, t.m[:, None, None].expand(-1, self.T, 1))[..., 0]  # [N, T]

@@ -276,3 +276,12 @@ def test_the_method_specs_and_the_planner_configuration():
     assert parse_method("farthest").run_config().planner.values() == {}
     with pytest.raises(ValueError, match="eta must be a finite number"):
         make_planner("epig-cost", epig_eta=-1.0)
+
+
+@pytest.mark.parametrize("max_elements", [1, 500])
+def test_any_memory_bound_gives_the_same_value(setting, max_elements):
+    """Chunks of one candidate (``max_elements=1``) or a few give the unchunked value."""
+    _, model, pf, _, _ = setting
+    full = score(ExpectedPredictiveInformationGain("exact", prune=0.0), model, pf).utilities
+    small = ExpectedPredictiveInformationGain("exact", prune=0.0, max_elements=max_elements)
+    np.testing.assert_allclose(score(small, model, pf).utilities.numpy(), full.numpy(), rtol=1e-12)
