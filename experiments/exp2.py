@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import json
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -394,9 +395,22 @@ def run_seeds(out: str | Path, seeds: Sequence[int], **options: Any) -> dict[str
     """:func:`run_experiment2` once per seed, into ``out/seed-<s>``, and ``out/seeds.json``:
     every seed's result and the mean and standard deviation (over the seeds where it is
     defined) of each of :data:`SEED_KEYS`, with how many seeds define it; ``apart`` is also
-    counted as the seeds where it is above 0.5. Returns what ``seeds.json`` holds."""
+    counted as the seeds where it is above 0.5. Returns what ``seeds.json`` holds.
+
+    A seed whose folder already holds its ``experiment2.json`` is not run again (unless
+    ``overwrite``): an interrupted sweep goes on where it stopped when the same command is run
+    again, and a seed cut off mid-run starts over in its folder."""
     out = Path(out)
-    results = {int(s): run_experiment2(out / f"seed-{s}", seed=int(s), **options) for s in seeds}
+    overwrite = bool(options.pop("overwrite", False))
+    results = {}
+    for s in map(int, seeds):
+        done = out / f"seed-{s}" / "experiment2.json"
+        if done.exists() and not overwrite:
+            results[s] = json.loads(done.read_text(encoding="utf-8"))
+        else:  # not run yet, or cut off: (re)started in the sweep's own folder
+            results[s] = run_experiment2(
+                out / f"seed-{s}", seed=s, **{**options, "overwrite": True}
+            )
     summary: dict[str, Any] = {"seeds": list(results)}
     for key in SEED_KEYS:
         values = np.array([r[key] for r in results.values() if r.get(key) is not None], dtype=float)

@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # The full runs behind the results docs (see docs/experiments.md for times and outputs).
 # Run from the repository root on a quiet machine: bash experiments/full_runs.sh [which...]
-# which: exp1 prelim forms algorithms vision (default: all five, in that order). Each is resumable:
-# rerun the same line after an interruption and finished runs are not run again.
+# which: exp1 prelim forms algorithms vision exp2 (default: all six, in that order). Each is
+# resumable: rerun the same line after an interruption and finished runs (for exp2, finished
+# seeds) are not run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 SPCOAE=${SPCOAE:-.venv/bin/spcoae}
@@ -10,7 +11,7 @@ HOMES=${HOMES:-../shared/datasets/sigverse_3ldk}
 WORKERS=${WORKERS:-2}
 OUT=${OUT:-runs}
 
-for which in "${@:-exp1 prelim forms algorithms vision}"; do
+for which in "${@:-exp1 prelim forms algorithms vision exp2}"; do
   for job in $which; do
     case "$job" in
       exp1)  # the paper's Experiment I: five methods, five homes, ten trials
@@ -27,7 +28,20 @@ for which in "${@:-exp1 prelim forms algorithms vision}"; do
         "$SPCOAE" exp1 --homes "$HOMES" --out "$OUT/vision" --workers "$WORKERS" \
           --mode teaching --particles 300 \
           --methods ig-cost@sampler=pooled,ig-cost+vision@sampler=pooled,random,random+vision ;;
-      *) echo "unknown run '$job' (exp1, prelim, forms, algorithms, vision)" >&2; exit 2 ;;
+      exp2)  # Experiment II on flat6 (100 steps, revisits, real sentences), 10 seeds per
+        # planner, each with and without the sentence embedding (the [language] extra)
+        for planner in ig ig-cost epig random; do
+          case "$planner" in
+            ig|ig-cost) options=(--ig-form bayes --set planner.sampler=pooled) ;;
+            *) options=() ;;
+          esac
+          for modality in words embedding; do
+            extra=(); [ "$modality" = embedding ] && extra=(--modality embedding)
+            "$SPCOAE" exp2 --out "$OUT/exp2/$planner-$modality" --seeds 10 --planner "$planner" \
+              "${options[@]}" "${extra[@]}" --threads 1 --quiet
+          done
+        done ;;
+      *) echo "unknown run '$job' (exp1, prelim, forms, algorithms, vision, exp2)" >&2; exit 2 ;;
     esac
   done
 done

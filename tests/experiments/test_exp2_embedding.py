@@ -88,7 +88,15 @@ def test_several_seeds_in_one_command(tmp_path):
             "0.1 of max, 3 steps", "0.25 of max, 3 steps", "0.25 of max, 5 steps",
             "0.5 of max, 5 steps", "0.5 of max, 10 steps",
         }  # fmt: skip
-    assert (tmp_path / "two" / "seed-4" / "experiment2.json").exists()
+    finished = tmp_path / "two" / "seed-4" / "experiment2.json"
+    stamp = finished.stat().st_mtime_ns
+    # The same command again with one more seed: the finished seeds are read, not rerun.
+    (tmp_path / "two" / "seed-5").mkdir()
+    (tmp_path / "two" / "seed-5" / "observations.jsonl").write_text("")  # a run cut off
+    again = quiet_run(run_seeds, tmp_path / "two", [3, 4, 5], **MINI)
+    assert finished.stat().st_mtime_ns == stamp
+    assert again["runs"]["4"] == json.loads(finished.read_text())
+    assert again["seeds"] == [3, 4, 5] and again["runs"]["5"]["seed"] == 5
 
 
 def test_a_run_with_the_embedding_and_without_the_words(tmp_path):
