@@ -60,7 +60,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         metavar="NAME[:KEY=VALUE]...",
         help="add a modality to position + words, repeatable: embedding (the sentence's "
         "all-MiniLM-L6-v2 embedding, PCA fitted on --sentences; options dim, kappa0, nu0, "
-        "within, e.g. embedding:dim=4; needs pip install -e '.[language]')",
+        "within, e.g. embedding:dim=4; needs pip install -e '.[language]'; with the IG, "
+        "--set planner.sampler=pooled keeps a decision near the time without it)",
     )
     p.add_argument(
         "--no-words",
