@@ -514,30 +514,33 @@ class EPIGProblem:
         tables = self.tables
         log_lik = tables.unit_log_likelihood(values, V)  # log p(v | u): [V, U]
         updated = self._updated_units(values, values)  # log p(v_t | u ∪ v_a): [V_t, V_a, U]
-        A = self.inputs.num_candidates
+        A, T, U = self.inputs.num_candidates, self.T, tables.U
+        first = log_lik.exp()  # p(v_a | u): [V_a, U]
+        # p(v_a | u) p(v_t | u ∪ v_a): [U, V_a V_t]
+        pair = (first[None] * updated.exp()).permute(2, 1, 0).reshape(U, V * V)
         out = torch.empty(A, device=tables.device, dtype=tables.dtype)
-        # per triple: π', Q [T, V] and the updated pair [V, V]; per candidate: P [T, V, V]
-        sizes = dict(extra=self.T * V + V * V, fixed=self.T * V * V)
+        # per triple: π', Q [T, V]; per candidate: the sums per own unit [U, T, V], P [T, V, V]
+        sizes = dict(extra=T * V, fixed=U * T * V + T * V * V)
         for a0, a1, log_post, kept in self.chunks(**sizes):
             t = self.triples(a0, a1, log_post, kept)
+            size = a1 - a0
             pi = softmax(t.G)  # π' [N, T, M]
-            own = pi.gather(-1, t.m[:, None, None].expand(-1, self.T, 1))[..., 0]  # [N, T]
+            own = pi.gather(-1, t.m[:, None, None].expand(-1, T, 1))[..., 0]  # [N, T]
             u_star = t.units.gather(1, t.m[:, None])[:, 0]  # [N]
+            mass = t.log_mass.exp()[:, None]  # μ_n
             # Q_n(t, v_t) = Σ_{m ≠ m*} π' p(v_t | m): all units, less the own one (absolute
             # rounding ~1e-16 on probabilities; clamped at 0)
-            q = torch.bmm(pi, log_lik.T[t.units].exp())  # [N, T, V]
-            q = q.sub_(own[:, :, None] * log_lik.T[u_star].exp()[:, None, :]).clamp_(min=0)
-            alpha = (t.log_mass[:, None] + log_lik[:, u_star].T).exp()  # μ p(v_a | m*): [N, V]
-            after = updated[:, :, u_star].permute(2, 1, 0).exp()  # p(v_t | m* ∪ v_a) [N, V, V]
-            size = a1 - a0
-            alpha_p = t.padded(alpha, size).transpose(1, 2)  # [A_c, V, n]
-            joint = torch.bmm(alpha_p, t.padded(q, size).flatten(2))  # [A_c, V_a, T V_t]
-            joint = joint.reshape(size, V, self.T, V).permute(0, 2, 1, 3)
-            second = torch.bmm(
-                t.padded(own, size).transpose(1, 2),
-                t.padded(alpha[:, :, None] * after, size).flatten(2),
-            )  # [A_c, T, V_a V_t]
-            joint = joint + second.reshape(size, self.T, V, V)
+            q = torch.bmm(pi, first.T[t.units])  # [N, T, V]
+            q = q.sub_(own[:, :, None] * first.T[u_star][:, None, :]).clamp_(min=0)
+            # P = Σ_n μ_n p(v_a | m*_n) [Q_n + π'_n[m*] p(v_t | m*_n ∪ v_a)], summed per
+            # (candidate, own unit) first: p(v_a | m*) depends on the triple only through m*
+            key = t.a * U + u_star
+            by_q = q.new_zeros(size * U, T, V).index_add_(0, key, (mass[:, :, None] * q))
+            by_own = own.new_zeros(size * U, T).index_add_(0, key, mass * own)
+            joint = torch.matmul(by_q.reshape(size, U, T * V).transpose(1, 2), first.T)
+            joint = joint.reshape(size, T, V, V).transpose(2, 3)  # [A_c, T, V_a, V_t]
+            second = torch.matmul(by_own.reshape(size, U, T).transpose(1, 2), pair)
+            joint = joint + second.reshape(size, T, V, V)
             out[a0:a1] = _mutual_information(joint).mean(-1)
         return out
 
