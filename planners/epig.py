@@ -249,11 +249,10 @@ class ExpectedPredictiveInformationGain(Planner):
 
     def evaluate(self, inputs: ScoringInputs) -> Scores:
         """``EPIG(a)`` as both the utilities and the information gain: ``[A]``."""
-        tables = PseudoObservationTables(inputs.model, inputs.state, list(inputs.candidates))
-        if not tables.sampled:  # nothing to hear yet (no word known): nothing to learn
-            zero = torch.zeros(inputs.num_candidates, device=tables.device, dtype=tables.dtype)
-            return Scores(zero, zero)
         problem = EPIGProblem(inputs, self.target_values(inputs), self)
+        if not problem.tables.sampled:  # nothing to hear yet (no word known): nothing to learn
+            zero = torch.zeros_like(inputs.weights[:1]).expand(inputs.num_candidates).clone()
+            return Scores(zero, zero)
         support = problem.tables.support(self.max_support)
         if self.mode == "exact" or (self.mode == "auto" and support is not None):
             if support is None:
@@ -345,6 +344,8 @@ class EPIGProblem:
         self.state, self.weights = distinct_particles(model, inputs.state, inputs.weights)
         tables = PseudoObservationTables(model, self.state, list(inputs.candidates))
         self.tables, self.units = tables, tables.units
+        if not tables.sampled:
+            return  # nothing to hear: evaluate() scores 0 without the tables below
         if self.units.name not in ("C", "i"):
             raise ValueError(
                 "EPIG needs the sampled modalities on one latent index; "

@@ -285,3 +285,16 @@ def test_any_memory_bound_gives_the_same_value(setting, max_elements):
     full = score(ExpectedPredictiveInformationGain("exact", prune=0.0), model, pf).utilities
     small = ExpectedPredictiveInformationGain("exact", prune=0.0, max_elements=max_elements)
     np.testing.assert_allclose(score(small, model, pf).utilities.numpy(), full.numpy(), rtol=1e-12)
+
+
+def test_nothing_to_hear_scores_zero():
+    """No word known yet (an empty vocabulary, the first step of a run): EPIG is 0."""
+    model = SpatialConceptModel(
+        [GaussianPosition(m0=H["m0"], kappa0=H["kappa0"], V0=H["V0"], nu0=NU0), BagOfWords(0.1)],
+        ConceptPrior(alpha=H["alpha"], gamma=H["gamma"], L=2, K=2),
+    )
+    pf = ParticleFilter(model, 4, seed=0, dtype=torch.float64)
+    result = ExpectedPredictiveInformationGain().score(
+        model, pf.state, {"position": torch.as_tensor(CANDIDATES)}
+    )
+    assert torch.equal(result.utilities, torch.zeros(len(CANDIDATES), dtype=torch.float64))
