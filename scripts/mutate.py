@@ -33,7 +33,8 @@ working tree's with ``--tests-worktree``, or those of ``--tests-rev``): for chec
 against the survivors without the whole run. The module's file must be the same as in the last
 run (else the mutants' names would mean other mutations; the script refuses), and the new
 summary keeps the last run's verdicts for the mutants it killed (mutmut itself resets every
-verdict when the test selection changes). Each summary records the run's wall time.
+verdict when the test selection changes). ``--select TEST...`` runs other tests than the
+module's (a quicker subset for a re-run, say). Each summary records the run's wall time.
 """
 
 from __future__ import annotations
@@ -236,7 +237,13 @@ def previous_killed(previous: dict, codes: dict[str, int | None], names: list[st
 
 
 def summarise(
-    stage_dir: Path, module: str, path: str, staged: str, seconds: int, kept: dict[str, str]
+    stage_dir: Path,
+    module: str,
+    path: str,
+    staged: str,
+    tests: list[str],
+    seconds: int,
+    kept: dict[str, str],
 ) -> dict:
     """Counts per status from mutmut's ``.meta`` file (``kept``: verdicts carried over from
     the last run, by name), and the survivors' diffs."""
@@ -262,6 +269,7 @@ def summarise(
         "module": module,
         "file": path,
         "staged": staged,
+        "tests": tests,
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
         "seconds": seconds,
         "carried_over": len(kept),
@@ -290,20 +298,39 @@ def previous_run(stage_dir: Path, path: str) -> tuple[dict, bytes]:
     return json.loads(summary_path.read_text()), (stage_dir / path).read_bytes()
 
 
+def source_of(path: str, rev: str | None) -> bytes:
+    """The file that is staged at ``path`` (``spcoae_torch/planners/x.py`` is ``planners/x.py``
+    of the repository), as of commit ``rev`` or (``None``) in the working tree."""
+    parts = Path(path).parts
+    inside = Path(*parts[1:]) if parts[0] == "spcoae_torch" and parts[1] in MAPPED else Path(path)
+    if rev is None:
+        return (ROOT / inside).read_bytes()
+    return subprocess.run(
+        ["git", "-C", str(ROOT), "show", f"{rev}:{inside.as_posix()}"],
+        check=True,
+        capture_output=True,
+    ).stdout
+
+
 def run_module(module: str, args: argparse.Namespace, base: dict) -> dict:
     path, tests = MODULES[module]
+    tests = args.select or tests
     stage_dir = OUT / module
     previous, previous_file = previous_run(stage_dir, path) if args.rerun else (None, b"")
-    tests_from = "worktree" if args.tests_worktree else args.tests_rev
-    staged = stage(stage_dir, None if args.worktree else args.rev, tests_from)
     names: list[str] = []
     if previous is not None:
-        if (stage_dir / path).read_bytes() != previous_file:
+        names = sorted(n for group in previous["not_killed"].values() for n in group)
+        if not names:
+            print(f"[{module}] the last run killed every mutant: nothing to re-run")
+            return previous
+        if source_of(path, None if args.worktree else args.rev) != previous_file:
             raise SystemExit(
                 f"--rerun: {path} differs from the one the last run mutated "
                 f"({previous['staged']}); run the whole module instead"
             )
-        names = sorted(n for group in previous["not_killed"].values() for n in group)
+    tests_from = "worktree" if args.tests_worktree else args.tests_rev
+    staged = stage(stage_dir, None if args.worktree else args.rev, tests_from)
+    if previous is not None:
         staged = f"{previous['staged']}; its {len(names)} not killed re-run with {staged}"
     missing = [t for t in tests if not (stage_dir / t.split("::")[0]).exists()]
     tests = [t for t in tests if t not in missing]
@@ -334,7 +361,7 @@ def run_module(module: str, args: argparse.Namespace, base: dict) -> dict:
     if previous is not None:  # the last run's verdicts of the mutants not re-run
         codes = exit_codes(stage_dir, path)
         kept = {n: "killed" for n in previous_killed(previous, codes, names)}
-    summary = summarise(stage_dir, module, path, staged, seconds, kept)
+    summary = summarise(stage_dir, module, path, staged, tests, seconds, kept)
     print(
         f"[{module}] killed {summary['killed']} / {summary['total']} "
         f"({summary['counts']}) in {seconds} s; summary in {stage_dir / 'summary.json'}"
@@ -358,6 +385,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--children", type=int, default=1, help="parallel mutants (default 1)")
     parser.add_argument(
         "--rerun", action="store_true", help="re-run only the last run's mutants not killed"
+    )
+    parser.add_argument(
+        "--select", nargs="+", metavar="TEST", help="these tests instead of the module's own"
     )
     parser.add_argument("--list", action="store_true", help="list the modules and their tests")
     args = parser.parse_args(argv)
