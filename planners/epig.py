@@ -661,12 +661,14 @@ def _first_alike(keys: Tensor) -> Tensor:
 
 def _heaviest(log_mass: Tensor, budget: float) -> Tensor:
     """``[A, D, C]`` bool: each candidate's triples but the lightest, whose masses ``exp(
-    log_mass)`` (summing to 1 per candidate) sum to at most ``budget``."""
+    log_mass)`` (summing to 1 per candidate) sum to at most ``budget``. The cut is by value
+    (every triple as heavy as the lightest one kept is kept), so equal masses are treated
+    alike whatever the order of the particles."""
     mass = log_mass.exp().flatten(1)
-    order = torch.argsort(mass, dim=1)
-    light = mass.gather(1, order).cumsum(1) <= budget
-    kept = torch.ones_like(light).scatter_(1, order, ~light)
-    return kept.reshape(log_mass.shape)
+    ascending = mass.sort(dim=1).values
+    cut = (ascending.cumsum(1) <= budget).sum(1, keepdim=True)  # how many may go
+    lightest_kept = ascending.gather(1, cut.clamp(max=mass.shape[1] - 1))
+    return (mass >= lightest_kept).reshape(log_mass.shape)
 
 
 def _mutual_information(joint: Tensor) -> Tensor:
