@@ -59,11 +59,12 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   ``P[a, t, s_a, s_t] = Σ_n μ_n p(s_a | m*_n) [Q_n(t, s_t) + π'_{n,t}[m*] p(s_t | m*_n ∪ s_a)]``
   with ``Q_n(t, s_t) = Σ_{m≠m*} π'_{n,t}[m] p(s_t | m)`` (all units less the own one:
   probabilities, so the rounding is absolute, about 1e-16). Cost
-  ``O(A D L K + N T (L + K) + N T M V + N T V²)`` for ``N <= A D L K`` kept triples, ``T``
-  targets (the first term is the cell posteriors, the second the ``G`` of every triple and
-  target, the last two the sums over the support); memory ``O(N_c T max(M V, V²))`` per
-  chunk of candidates, chunked to ``max_elements`` (the target tables ``[T, D, L, K]`` are
-  held whole).
+  ``O(A D (L K)² + N T (L + K) + N T M V + A U T V²)`` for ``N <= A D L K`` kept triples,
+  ``T`` targets and ``U`` distinct units (the cell posteriors and the prior's change per
+  cell, the ``G`` of every triple and target, ``Q``, then the joint summed per candidate and
+  own unit, since ``p(s_a | m*)`` and the updated pair depend on a triple only through
+  ``m*``); memory ``O(N_c T max(M, V) + A_c U T V + A_c T V²)`` per chunk of candidates,
+  chunked to ``max_elements`` (the target tables ``[T, D, L, K]`` are held whole).
 - ``mode="sample"`` (multiword sentences, no finite support): for every candidate, ``J`` draws
   per distinct particle (weight ``w_r / J``) of the cell and ``S_a ~ p_r(·, · | x_a)``
   (through ``Component.sample``), one target ``t`` drawn uniformly, and
