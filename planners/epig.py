@@ -59,7 +59,7 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   ``P[a, t, s_a, s_t] = Σ_n μ_n p(s_a | m*_n) [Q_n(t, s_t) + π'_{n,t}[m*] p(s_t | m*_n ∪ s_a)]``
   with ``Q_n(t, s_t) = Σ_{m≠m*} π'_{n,t}[m] p(s_t | m)`` (all units less the own one:
   probabilities, so the rounding is absolute, about 1e-16). Cost
-  ``O(A D (L K)² + N T (L + K) + N T M V + A U T V²)`` for ``N <= A D L K`` kept triples,
+  ``O(D (L K)² + A D L K + N T (L + K) + N T M V + A U T V²)`` for ``N <= A D L K`` kept triples,
   ``T`` targets and ``U`` distinct units (the cell posteriors and the prior's change per
   cell, the ``G`` of every triple and target, ``Q``, then the joint summed per candidate and
   own unit, since ``p(s_a | m*)`` and the updated pair depend on a triple only through
