@@ -10,24 +10,22 @@ from spcoae_torch.errors import UserError
 
 
 def add_threads(parser: argparse.ArgumentParser) -> None:
-    """``--threads N``: torch's CPU threads for this process."""
+    """``--threads N|auto``: torch's CPU threads for this process (:mod:`spcoae_torch.threads`)."""
     parser.add_argument(
         "--threads",
-        type=int,
         default=None,
-        help="torch CPU threads (default: torch's; use 1 when other jobs share the cores)",
+        metavar="N|auto",
+        help="torch CPU threads: a number, or auto (before each decision and update, the cores "
+        "no other process is running on); default $SPCOAE_THREADS, else torch's (one per core)",
     )
 
 
 def apply_threads(args: argparse.Namespace) -> None:
-    """Set torch's CPU threads from ``--threads`` (refusing a number below 1)."""
-    if args.threads is None:
-        return
-    if args.threads < 1:
-        raise UserError(f"--threads must be >= 1, got {args.threads}")
-    import torch
+    """Set the process's thread policy from ``--threads`` or ``$SPCOAE_THREADS``
+    (``UserError`` for anything but a positive integer or ``auto``)."""
+    from spcoae_torch import threads
 
-    torch.set_num_threads(args.threads)
+    threads.configure(args.threads)
 
 
 def add_backend(parser: argparse.ArgumentParser) -> None:

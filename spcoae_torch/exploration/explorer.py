@@ -21,6 +21,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from spcoae_torch import threads
 from spcoae_torch.engine import ParticleFilter, StepResult
 from spcoae_torch.envs import Environment
 from spcoae_torch.envs.travel import snap_to_free
@@ -166,6 +167,7 @@ class Explorer:
         allowed = self.allowed()
         if not allowed.any():
             raise ExplorationOver("every candidate has been visited")
+        threads.apply()
         start = time.perf_counter()
         costs = self.env.travel_costs(self.state.position)
         pf = self.filter
@@ -211,6 +213,7 @@ class Explorer:
         if decision is None:
             raise ValueError("tell() needs a decision: call ask() first")
         pose = self._reported_pose(observation, decision)
+        threads.apply()
         start = time.perf_counter()
         update = self.filter.update(observation)
         seconds = time.perf_counter() - start
