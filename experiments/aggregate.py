@@ -5,9 +5,9 @@
   distance in cells per step (plus NMS, LSR and seconds per step in the CSV);
   ``table_by_home.csv``: the same per home, with the batch posterior's expected final ARIs of
   C and i of that home (``ceiling_ari_C``, ``ceiling_ari_i``; :mod:`.ceiling`, also written to
-  ``ceiling.csv``), empty where no run observed every candidate. The final ARI is the padded
-  ARI of the last step, over all candidates; after a full run (every candidate visited) it
-  equals the step-by-step ARI. Standard deviations are sample ones (ddof 1).
+  ``ceiling.csv``), empty where no run observed every candidate or the chains disagree. The
+  final ARI is the padded ARI of the last step, over all candidates; after a full run (every
+  candidate visited) it equals the step-by-step ARI. Standard deviations are sample ones (ddof 1).
 - ``curves.csv`` and ``curves/<home>.png`` per home (by step), ``curves/all.png`` over all
   homes (by percent of the final step): the paper's figure "Evaluation values for each step".
 - ``efficiency.png`` and ``stats.csv``: box plots of NMS and LSR of C and i over all runs,
@@ -125,8 +125,8 @@ def write_tables(results, methods, homes, out: Path, ceilings: dict[str, dict]) 
                 {
                     "home": home.name,
                     **row,
-                    "ceiling_ari_C": ceiling.get("expected_ari_C"),
-                    "ceiling_ari_i": ceiling.get("expected_ari_i"),
+                    "ceiling_ari_C": ceiling.get("ari_C"),
+                    "ceiling_ari_i": ceiling.get("ari_i"),
                 }
             )
     write_csv(out / "table_by_home.csv", by_home, ["home", *TABLE_COLUMNS, *CEILING_KEYS])

@@ -6,16 +6,20 @@ given (grid mode: one unique name per place). The filter of every method approxi
 same posterior p(C_1:N, i_1:N | X) at the last step, so the batch posterior of that data set,
 the collapsed Gibbs sampler with split-merge moves of :mod:`spcoae_torch.engine.gibbs` run by
 :func:`~spcoae_torch.exploration.batch_posterior.posterior_of_run`, gives the final ARI that
-the model itself supports: its expected ARI of C and i over every kept draw of every chain.
-A method's final ARI above it is luck of one order; far below it is the filter's loss
-(path degeneracy; see the filter's rejuvenation).
+the model itself supports: the ceiling. A method's final ARI above it is luck of one order;
+far below it is the filter's loss (path degeneracy; see the filter's rejuvenation).
 
-``ceiling.csv`` has a row per home: the run whose observations were used (the first full run
-by method folder and trial), the expected ARIs, the best log joint and the ground truth's,
-the convergence check (split R-hat and spread across chains of the log joint) and the
-sampler's seconds. Each home's row is cached in ``ceiling/<home>.json`` with the settings and
-the run it came from, so that aggregating again (``--aggregate-only``, a resumed sweep) does
-not sample again.
+Half the chains start at the ground truth and half at random labels. The ceiling is the
+expected ARI of the random-start chains alone (a chain started at the answer and stuck there
+would lift it), and only when the chains agree: the split R-hat of the log joint over all
+chains at most :data:`RHAT_MAX`; otherwise ``ari_C``/``ari_i`` are empty and ``converged`` is
+false (sample longer: ``--ceiling-sweeps``). ``ceiling.csv`` has a row per home: the run whose
+observations were used (the first full run by method folder and trial), the ceiling, the
+expected ARIs of the random-start and of the truth-start chains, the convergence check (split
+R-hat, spread of the chains' mean log joints), the best log joint and the ground truth's, and
+the sampler's settings and seconds. Each home's row is cached in ``ceiling/<home>.json`` with
+the settings and the run it came from, so that aggregating again (``--aggregate-only``, a
+resumed sweep) does not sample again.
 """
 
 from __future__ import annotations
@@ -33,18 +37,26 @@ from spcoae_torch.exploration.batch_posterior import posterior_of_run
 CEILING_COLUMNS = [
     "home",
     "observations",
-    "expected_ari_C",
-    "expected_ari_i",
-    "best_log_joint",
-    "truth_log_joint",
+    "ari_C",
+    "ari_i",
+    "converged",
+    "ari_C_random_starts",
+    "ari_i_random_starts",
+    "ari_C_truth_starts",
+    "ari_i_truth_starts",
     "rhat_log_joint",
     "spread_log_joint",
+    "best_log_joint",
+    "truth_log_joint",
     "chains",
     "sweeps",
     "seed",
     "seconds",
     "run",
 ]
+#: The largest split R-hat of the log joint at which the chains count as agreeing (Gelman
+#: et al.'s customary 1.1).
+RHAT_MAX = 1.1
 
 
 @dataclass(frozen=True)
@@ -57,9 +69,9 @@ class CeilingSettings:
     seed: int = 0
 
     def __post_init__(self) -> None:
-        for name in ("chains", "sweeps"):
-            if getattr(self, name) < 1:
-                raise UserError(f"ceiling {name} must be >= 1, got {getattr(self, name)}")
+        for name, low in (("chains", 2), ("sweeps", 1)):  # a random-start chain: two at least
+            if getattr(self, name) < low:
+                raise UserError(f"ceiling {name} must be >= {low}, got {getattr(self, name)}")
 
 
 #: ``spcoae posterior``'s settings.
@@ -72,8 +84,9 @@ def full_run(results: list[RunResult], home: str) -> RunResult | None:
     full = [
         r
         for r in select(results, home=home)
-        if r.summary.get("steps") == r.summary.get("candidates")
-        and r.summary.get("ground_truth", True)
+        if "candidates" in r.summary
+        and r.summary.get("steps") == r.summary["candidates"]
+        and r.summary.get("ground_truth") is True
     ]
     return min(full, key=lambda r: (r.group, r.trial), default=None)
 
@@ -92,15 +105,24 @@ def home_ceiling(run: RunResult, out: Path, settings: CeilingSettings) -> dict[s
     )
     batch = report["batch_posterior"]
     check = batch["convergence"]
+    by_start = {
+        f"ari_{x}_{start}_starts": mean_over(check["chains"], f"ari_{x}", start)
+        for x in ("C", "i")
+        for start in ("random", "truth")
+    }
+    rhat = check.get("rhat_log_joint")
+    converged = rhat is not None and rhat <= RHAT_MAX
     row = {
         "home": run.home,
         "observations": report["observations"],
-        "expected_ari_C": batch.get("expected_ari_C"),
-        "expected_ari_i": batch.get("expected_ari_i"),
+        "ari_C": by_start["ari_C_random_starts"] if converged else None,
+        "ari_i": by_start["ari_i_random_starts"] if converged else None,
+        "converged": converged,
+        **by_start,
+        "rhat_log_joint": rhat,
+        "spread_log_joint": check.get("spread_log_joint"),
         "best_log_joint": batch["best_log_joint"],
         "truth_log_joint": batch.get("truth_log_joint"),
-        "rhat_log_joint": check.get("rhat_log_joint"),
-        "spread_log_joint": check.get("spread_log_joint"),
         "chains": settings.chains,
         "sweeps": settings.sweeps,
         "seed": settings.seed,
@@ -110,6 +132,12 @@ def home_ceiling(run: RunResult, out: Path, settings: CeilingSettings) -> dict[s
     cache.parent.mkdir(parents=True, exist_ok=True)
     cache.write_text(json.dumps({"key": key, "row": row}, indent=1), encoding="utf-8")
     return row
+
+
+def mean_over(chains: list[dict[str, Any]], key: str, start: str) -> float | None:
+    """The mean of ``key`` over the chains that started at ``start``, or ``None``."""
+    values = [c[key] for c in chains if c.get("start") == start and key in c]
+    return sum(values) / len(values) if values else None
 
 
 def write_ceilings(

@@ -7,7 +7,7 @@ import argparse
 from spcoae_torch.cli.options import INTERRUPTED, add_sweep, sweep_of
 from spcoae_torch.envs import MODES
 from spcoae_torch.errors import UserError
-from spcoae_torch.experiments.ceiling import CeilingSettings
+from spcoae_torch.experiments.ceiling import DEFAULT_CEILING, CeilingSettings
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -49,17 +49,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--ceiling-sweeps",
         type=int,
-        default=200,
+        default=DEFAULT_CEILING.sweeps,
         metavar="N",
         help="sweeps per chain of the batch posterior per home, the ceiling of "
-        "table_by_home.csv and ceiling.csv (default 200; 0 leaves it out)",
+        "table_by_home.csv and ceiling.csv (default %(default)s; 0 leaves it out)",
     )
     p.add_argument(
         "--ceiling-chains",
         type=int,
-        default=8,
+        default=DEFAULT_CEILING.chains,
         metavar="N",
-        help="chains of the batch posterior, half from the ground truth (default 8)",
+        help="chains of the batch posterior, half from the ground truth, >= 2 (default "
+        "%(default)s)",
     )
     add_sweep(p, aggregate_help="only write the tables and figures from the runs already finished")
     p.set_defaults(func=run)
@@ -69,6 +70,8 @@ def ceiling_of(args: argparse.Namespace) -> CeilingSettings | None:
     """The batch posterior's settings, or ``None`` for ``--ceiling-sweeps 0``."""
     if args.ceiling_sweeps < 0:
         raise UserError(f"--ceiling-sweeps must be >= 0, got {args.ceiling_sweeps}")
+    if args.ceiling_chains < 2:
+        raise UserError(f"--ceiling-chains must be >= 2, got {args.ceiling_chains}")
     if args.ceiling_sweeps == 0:
         return None
     return CeilingSettings(chains=args.ceiling_chains, sweeps=args.ceiling_sweeps)
