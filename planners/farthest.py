@@ -13,7 +13,10 @@ planner keeps the running minimum of the travel costs it is given during one exp
 and the argmax over the unvisited candidates is the next point of a farthest-first traversal
 (Gonzalez 1985) seeded at the start. The start counts as a visited place (it is where the
 robot has been); a call with nothing visited (``inputs.visited`` all false, or not given)
-starts a new exploration. The memory is the planner's only state: a planner resumed from a
+starts a new exploration. A visited candidate's own value is 0 whatever cost it is given:
+with revisits the explorer prices a stay as the cheapest move
+(:func:`~spcoae_torch.planners.travel_cost.price_stays`), which would otherwise keep the
+robot's own candidate the farthest. The memory is the planner's only state: a planner resumed from a
 checkpoint mid-exploration starts again from the robot's position (a ``UserWarning`` says so).
 No information gain: it does not look at the particles.
 """
@@ -56,6 +59,9 @@ class Farthest(Planner):
                 stacklevel=3,
             )
         nearest = cost if fresh else torch.minimum(self._nearest, cost)
+        if inputs.visited is not None:  # a visited candidate is 0 cells from the visited set,
+            nearest = torch.where(inputs.visited, torch.zeros_like(nearest), nearest)
+            # whatever cost it was given (with revisits a stay is priced as the cheapest move)
         self._nearest, self._visited = nearest, visited
         return Scores(nearest.clone())
 

@@ -20,6 +20,7 @@ from spcoae_torch.envs import load_environment
 from spcoae_torch.exploration.explorer import Explorer
 from spcoae_torch.planners import make_planner
 from spcoae_torch.planners.farthest import Farthest
+from spcoae_torch.planners.travel_cost import price_stays
 
 #: A corridor at x = 0, 2, 5, 9, 10 and a side room 4 cells off x = 5; the start at x = 3.
 CORRIDOR = np.array([0.0, 2.0, 5.0, 9.0, 10.0, 5.0])
@@ -68,6 +69,28 @@ def test_the_order_is_a_farthest_first_traversal():
     assert order[:3] == [4, 5, 0]  # the far end, the side room (6 cells off), the other end
 
 
+def test_priced_stays_with_revisits_keep_the_traversal():
+    """With revisits the explorer gives every planner ``price_stays(costs)``: the robot's own
+    candidate costs the cheapest move plus one, not 0. The traversal must not change (before
+    the fix it stayed on one candidate)."""
+    model = paper_model()
+    state = ParticleFilter(model, 2, seed=0).state
+    xy = torch.as_tensor(np.c_[CORRIDOR, SIDE])
+    planner = Farthest()
+    visited = torch.zeros(len(CORRIDOR), dtype=torch.bool)
+    here, order = (START, 0.0), []
+    for _ in range(len(CORRIDOR)):
+        raw = np.array([distance(*here, b) for b in range(len(CORRIDOR))])
+        cost = torch.as_tensor(price_stays(raw))
+        scores = planner.score(model, state, {"position": xy}, travel_cost=cost, visited=visited)
+        pick = planner.select(scores.utilities)  # revisits: every candidate allowed
+        order.append(pick)
+        visited = visited.clone()
+        visited[pick] = True
+        here = (CORRIDOR[pick], SIDE[pick])
+    assert order == brute_force_order(len(CORRIDOR))
+
+
 def test_a_new_exploration_starts_afresh_and_a_lost_memory_is_reported():
     model = paper_model()
     state = ParticleFilter(model, 2, seed=0).state
@@ -85,7 +108,8 @@ def test_a_new_exploration_starts_afresh_and_a_lost_memory_is_reported():
     fresh = make_planner("farthest")
     with pytest.warns(UserWarning, match="no memory of where the robot stood"):
         lost = fresh.score(model, state, xy, travel_cost=cost, visited=one)
-    assert torch.equal(lost.utilities, cost)
+    # from the robot's position only; the visited candidate is 0 from the visited set
+    assert torch.equal(lost.utilities, torch.tensor([1.0, 0.0, 3.0]))
     with pytest.raises(ValueError, match="farthest needs travel_cost"):
         fresh.score(model, state, xy)
 
