@@ -95,7 +95,13 @@ from torch import Tensor
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
 from spcoae_torch.models.base import Component, Stats, unique_rows
-from spcoae_torch.planners.base import MAX_ELEMENTS, Planner, Scores, ScoringInputs
+from spcoae_torch.planners.base import (
+    MAX_ELEMENTS,
+    Planner,
+    Scores,
+    ScoringInputs,
+    check_num_pseudo,
+)
 from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import PseudoObservationTables, softmax
 from spcoae_torch.planners.travel_cost import TravelPenalty, WithTravelCost
@@ -202,7 +208,7 @@ class ExpectedPredictiveInformationGain(Planner):
     ) -> None:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
-        _check_int(num_pseudo, "num_pseudo (J)", 1)
+        check_num_pseudo(num_pseudo)
         if isinstance(targets, str):
             if targets not in TARGETS:
                 raise ValueError(

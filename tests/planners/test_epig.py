@@ -144,7 +144,7 @@ def test_sampled_epig_is_centred_on_the_exact_value(setting):
     assert bool((runs.std(0) > 0).all())  # it does draw
 
 
-def test_pruning_changes_the_value_by_less_than_the_mass_left_out(setting):
+def test_pruning_leaves_something_out_and_moves_the_value_by_under_ten_percent(setting):
     _, model, pf, _, _ = setting
     full = score(ExpectedPredictiveInformationGain("exact", prune=0.0), model, pf).utilities
     pruned = score(ExpectedPredictiveInformationGain("exact", prune=1e-3), model, pf).utilities
