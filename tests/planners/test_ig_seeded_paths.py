@@ -9,7 +9,8 @@ paths themselves:
   bit (the two laws are equal, so only the seeded values can tell them apart);
 - :class:`PooledSampler` draws its pool once per decision, before any chunking, so its value at
   a seed does not depend on ``max_elements`` (every block of candidates and particles must be
-  visited exactly once);
+  visited exactly once), with the position given or with the words given and the position
+  sampled;
 - :meth:`IGProblem.chunk_sizes` returns the largest chunk of candidates and block of particles
   whose tensors fit ``max_elements``, at least one each (found here by trying every size).
 """
@@ -39,10 +40,16 @@ def state():
     return model, filtered_state(model, OBSERVATIONS, R, seed=5)
 
 
-def utilities(model, particles, planner: InformationGain, seed: int = 3) -> torch.Tensor:
+#: Words-only candidates: the position is then the sampled modality.
+SAID = {"words": torch.eye(3, dtype=CANDIDATES.dtype)[[0, 1, 2, 0, 1]]}
+
+
+def utilities(
+    model, particles, planner: InformationGain, seed: int = 3, given=None
+) -> torch.Tensor:
     generator = torch.Generator().manual_seed(seed)
-    result = planner.score(model, particles, {"position": CANDIDATES}, generator=generator)
-    return result.utilities
+    candidates = {"position": CANDIDATES} if given is None else given
+    return planner.score(model, particles, candidates, generator=generator).utilities
 
 
 @pytest.mark.parametrize("form", FORMS)
@@ -66,15 +73,24 @@ def test_auto_is_the_component_sampler_without_a_support(state, form):
     assert torch.equal(auto, component)
 
 
+@pytest.mark.parametrize("given", [None, SAID], ids=["position-given", "words-given"])
 @pytest.mark.parametrize("form", FORMS)
 @pytest.mark.parametrize("max_elements", [1, 7, 60, 300])
-def test_the_pooled_value_at_a_seed_does_not_depend_on_the_memory_bound(state, form, max_elements):
+def test_the_pooled_value_at_a_seed_does_not_depend_on_the_memory_bound(
+    state, form, max_elements, given
+):
     model, particles = state
-    whole = utilities(model, particles, InformationGain(form, 4, sampler="pooled"))
-    chunked = utilities(
-        model, particles, InformationGain(form, 4, sampler="pooled", max_elements=max_elements)
-    )
+    whole = utilities(model, particles, InformationGain(form, 4, sampler="pooled"), given=given)
+    bounded = InformationGain(form, 4, sampler="pooled", max_elements=max_elements)
+    chunked = utilities(model, particles, bounded, given=given)
     torch.testing.assert_close(chunked, whole, rtol=1e-12, atol=1e-12)
+
+
+def test_the_planner_s_defaults():
+    planner = InformationGain()
+    assert (planner.form, planner.num_pseudo, planner.mode) == ("paper", 10, "sample")
+    assert planner.normalise is False and planner.sampler == "auto"
+    assert InformationGain(normalise=1).normalise is True
 
 
 def problem(state, max_elements: int) -> IGProblem:
