@@ -104,7 +104,7 @@ from spcoae_torch.planners.base import (
 )
 from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import PseudoObservationTables, softmax
-from spcoae_torch.planners.travel_cost import TravelPenalty, WithTravelCost
+from spcoae_torch.planners.travel_cost import WithTravelCost, check_eta
 from spcoae_torch.rng import categorical
 
 MODES: tuple[str, ...] = ("auto", "exact", "sample")
@@ -758,7 +758,7 @@ class EPIGCostOptions(EPIGOptions):
 
     def __post_init__(self) -> None:
         EPIGOptions.__post_init__(self)
-        TravelPenalty(self.epig_eta)  # ValueError for a negative or non-finite η
+        check_eta(self.epig_eta, "epig_eta")
 
 
 @register_planner(

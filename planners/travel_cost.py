@@ -132,10 +132,16 @@ class TravelCostOptions:
         wrapped_check = getattr(super(), "__post_init__", None)
         if wrapped_check is not None:
             wrapped_check()
-        if isinstance(self.eta, bool) or not isinstance(self.eta, int | float):
-            raise ValueError(f"eta must be a finite number >= 0, got {self.eta!r}")
-        if not (math.isfinite(self.eta) and self.eta >= 0):
-            raise ValueError(f"eta must be a finite number >= 0, got {self.eta}")
+        check_eta(self.eta)
+
+
+def check_eta(eta: object, name: str = "eta") -> None:
+    """``ValueError`` unless the travel-cost weight ``eta`` is a finite number >= 0 (a bool or
+    a string is refused): the one check of every ``-cost`` planner's options."""
+    if isinstance(eta, bool) or not isinstance(eta, int | float):
+        raise ValueError(f"{name} must be a finite number >= 0, got {eta!r}")
+    if not (math.isfinite(eta) and eta >= 0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {eta}")
 
 
 def _without_eta(options: object) -> dict:

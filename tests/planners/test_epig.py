@@ -298,3 +298,10 @@ def test_nothing_to_hear_scores_zero():
         model, pf.state, {"position": torch.as_tensor(CANDIDATES)}
     )
     assert torch.equal(result.utilities, torch.zeros(len(CANDIDATES), dtype=torch.float64))
+
+
+@pytest.mark.parametrize("eta", [True, "0.1", -1.0, float("nan"), float("inf")])
+def test_epig_cost_refuses_an_eta_the_other_cost_planners_refuse(eta):
+    for name, key in (("epig-cost", "epig_eta"), ("ig-cost", "eta")):
+        with pytest.raises(ValueError, match=f"{key} must be a finite number >= 0"):
+            make_planner(name, **{key: eta})
