@@ -302,7 +302,6 @@ def test_missing_supports_and_generators_are_named(setting):
         words.pseudo_length = length
 
 
-
 @pytest.fixture(scope="module")
 def given_word(setting):
     """One word per candidate, and the reference's ``log p(x_a, s_a | Z^r)`` ``[A, R]``."""
