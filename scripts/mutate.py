@@ -328,6 +328,10 @@ def run_module(module: str, args: argparse.Namespace, base: dict) -> dict:
                 f"--rerun: {path} differs from the one the last run mutated "
                 f"({previous['staged']}); run the whole module instead"
             )
+    if args.only:
+        if previous is not None:
+            raise SystemExit("--only and --rerun: choose one")
+        names = list(args.only)
     tests_from = "worktree" if args.tests_worktree else args.tests_rev
     staged = stage(stage_dir, None if args.worktree else args.rev, tests_from)
     if previous is not None:
@@ -388,6 +392,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument(
         "--select", nargs="+", metavar="TEST", help="these tests instead of the module's own"
+    )
+    parser.add_argument(
+        "--only",
+        nargs="+",
+        metavar="PATTERN",
+        help="only the mutants whose names match these fnmatch patterns (e.g. the functions a "
+        "change touched: 'spcoae_torch.models.gaussian_position.x_mahalanobis__mutmut_*')",
     )
     parser.add_argument("--list", action="store_true", help="list the modules and their tests")
     args = parser.parse_args(argv)
