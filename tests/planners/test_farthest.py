@@ -49,30 +49,12 @@ def brute_force_order(n: int) -> list[int]:
     return order
 
 
-def test_the_order_is_a_farthest_first_traversal():
-    model = paper_model()
-    state = ParticleFilter(model, 2, seed=0).state
-    xy = torch.as_tensor(np.c_[CORRIDOR, SIDE])
-    planner = Farthest()
-    visited = torch.zeros(len(CORRIDOR), dtype=torch.bool)
-    here, order = (START, 0.0), []
-    for _ in range(len(CORRIDOR)):
-        cost = torch.tensor([distance(*here, b) for b in range(len(CORRIDOR))])
-        scores = planner.score(model, state, {"position": xy}, travel_cost=cost, visited=visited)
-        assert scores.information_gain is None
-        pick = planner.select(scores.utilities, ~visited)
-        order.append(pick)
-        visited = visited.clone()
-        visited[pick] = True
-        here = (CORRIDOR[pick], SIDE[pick])
-    assert order == brute_force_order(len(CORRIDOR))
-    assert order[:3] == [4, 5, 0]  # the far end, the side room (6 cells off), the other end
-
-
-def test_priced_stays_with_revisits_keep_the_traversal():
-    """With revisits the explorer gives every planner ``price_stays(costs)``: the robot's own
-    candidate costs the cheapest move plus one, not 0. The traversal must not change (before
-    the fix it stayed on one candidate)."""
+@pytest.mark.parametrize("revisits", [False, True])
+def test_the_order_is_a_farthest_first_traversal(revisits):
+    """Without revisits the visited candidates are not allowed. With revisits every candidate
+    is, and the explorer gives every planner ``price_stays(costs)``: the robot's own candidate
+    costs the cheapest move plus one, not 0; the traversal must not change (before the fix it
+    stayed on one candidate)."""
     model = paper_model()
     state = ParticleFilter(model, 2, seed=0).state
     xy = torch.as_tensor(np.c_[CORRIDOR, SIDE])
@@ -81,14 +63,16 @@ def test_priced_stays_with_revisits_keep_the_traversal():
     here, order = (START, 0.0), []
     for _ in range(len(CORRIDOR)):
         raw = np.array([distance(*here, b) for b in range(len(CORRIDOR))])
-        cost = torch.as_tensor(price_stays(raw))
+        cost = torch.as_tensor(price_stays(raw) if revisits else raw)
         scores = planner.score(model, state, {"position": xy}, travel_cost=cost, visited=visited)
-        pick = planner.select(scores.utilities)  # revisits: every candidate allowed
+        assert scores.information_gain is None
+        pick = planner.select(scores.utilities, None if revisits else ~visited)
         order.append(pick)
         visited = visited.clone()
         visited[pick] = True
         here = (CORRIDOR[pick], SIDE[pick])
     assert order == brute_force_order(len(CORRIDOR))
+    assert order[:3] == [4, 5, 0]  # the far end, the side room (6 cells off), the other end
 
 
 def test_a_new_exploration_starts_afresh_and_a_lost_memory_is_reported():
