@@ -232,7 +232,8 @@ class GaussianPosition(Component):
 
 def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor) -> Tensor:
     """``‖L⁻¹ (x − μ)‖²`` for lower-triangular ``tril [*S, D, D]``, ``loc [*S, D]`` and
-    ``x [*B, *S|1, D]`` broadcast against ``loc``: ``[*B, *S]``.
+    ``x [*B, *S|1, D]`` broadcast against ``loc``: ``[*B, *S']`` (``S'`` the broadcast of ``S``
+    and ``x``'s trailing dims).
 
     Forward substitution in closed form when ``D == 2`` (one coordinate at a time, with no
     ``[*B, *S, D]`` difference tensor); otherwise one LAPACK solve per factor with the ``B``
@@ -243,14 +244,10 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor) -> Tensor:
         y2 = (x[..., 1] - loc[..., 1] - tril[..., 1, 0] * y1) / tril[..., 1, 1]
         return y1.pow(2) + y2.pow(2)
     diff = x - loc
-    slots = tril.shape[:-2]
-    lead = diff.shape[: diff.dim() - 1 - len(slots)]
-    if diff.shape[len(lead) : -1] != slots:  # the slots broadcast against the batch: expand
-        tril = tril.expand(*diff.shape[:-1], *tril.shape[-2:])
-        solved = torch.linalg.solve_triangular(tril, diff.unsqueeze(-1), upper=False)
-        return solved.squeeze(-1).pow(2).sum(-1)
-    columns = diff.reshape(-1, *slots, diff.shape[-1]).movedim(0, -1)  # [*S, D, prod(B)]
-    solved = torch.linalg.solve_triangular(tril, columns, upper=False)
+    D = diff.shape[-1]
+    slots = diff.shape[diff.dim() - 1 - (tril.dim() - 2) : -1]  # S'
+    columns = diff.reshape(-1, *slots, D).movedim(0, -1)  # [*S', D, prod(B)]
+    solved = torch.linalg.solve_triangular(tril.expand(*slots, D, D), columns, upper=False)
     return solved.pow(2).sum(-2).movedim(-1, 0).reshape(diff.shape[:-1])
 
 

@@ -94,6 +94,12 @@ def test_stats_with_their_own_batch_dims(D):
         want = c.log_predictive(one, x[b])
         torch.testing.assert_close(got[b], want, rtol=0, atol=1e-12)
     assert got.shape == (B, R, K)  # the unbatched path is scipy's (the test above)
+    # stats with a batch dim of 1 broadcast against B observations per particle
+    first = {key: value[:1] for key, value in batched.items()}
+    spread = c.log_predictive(first, x)
+    for b in range(B):
+        one = {key: value[0] for key, value in batched.items()}
+        torch.testing.assert_close(spread[b], c.log_predictive(one, x[b]), rtol=0, atol=1e-12)
 
 
 def test_values_of_another_dimension_are_refused():
