@@ -7,8 +7,9 @@ slowest thread, and one thread waits for a core (benchmarks/ ``--contention`` me
 the README's Performance section has the table). A robot runs SLAM, navigation and speech
 beside the learner, so the ``auto`` policy looks, before each :meth:`Explorer.ask` and
 :meth:`Explorer.tell`, at the number of runnable tasks the kernel reports now (the fourth
-field of ``/proc/loadavg``, an instantaneous count, not the 1-minute average) and gives torch
-the cores that no other task is running on, at least one. Where ``/proc/loadavg`` does not
+field of ``/proc/loadavg``, an instantaneous count, not the 1-minute average) less this
+process's own runnable threads, and gives torch the cores that no other task is running on,
+at least one. Where ``/proc/loadavg`` does not
 exist it uses the 1-minute load average.
 
 Results under ``auto`` are the same to rounding but not always to the bit: a reduction split
@@ -21,6 +22,7 @@ else torch's own setting is left alone.
 
 from __future__ import annotations
 
+import glob
 import os
 from dataclasses import dataclass
 
@@ -54,15 +56,30 @@ class ThreadPolicy:
 
 
 def busy_elsewhere() -> int:
-    """Runnable tasks other than this one, now (``/proc/loadavg``'s ``running/total``, less
-    the reading thread itself), or the rounded 1-minute load average where that file is
-    missing."""
+    """Runnable tasks of other processes, now: ``/proc/loadavg``'s ``running/total`` less this
+    process's own runnable threads (the reading thread, and torch's OpenMP workers, which spin
+    for a while after each parallel region and would otherwise count as another process's
+    load); where ``/proc`` is missing, the rounded 1-minute load average."""
     try:
         with open("/proc/loadavg", encoding="ascii") as handle:
             running = int(handle.read().split()[3].split("/")[0])
-        return max(0, running - 1)
     except (OSError, IndexError, ValueError):
         return round(os.getloadavg()[0]) if hasattr(os, "getloadavg") else 0
+    return max(0, running - own_running())
+
+
+def own_running() -> int:
+    """This process's threads in state R (``/proc/self/task/*/stat``), at least 1: the one
+    reading."""
+    count = 0
+    for stat in glob.glob("/proc/self/task/*/stat"):
+        try:
+            with open(stat, encoding="ascii", errors="replace") as handle:
+                text = handle.read()
+        except OSError:  # the thread ended meanwhile
+            continue
+        count += text[text.rindex(")") + 2 : text.rindex(")") + 3] == "R"
+    return max(1, count)
 
 
 def parse_threads(value: str | int, source: str = "--threads") -> ThreadPolicy:
