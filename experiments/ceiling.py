@@ -101,7 +101,11 @@ def home_ceiling(run: RunResult, out: Path, settings: CeilingSettings) -> dict[s
         if cached.get("key") == key:
             return cached["row"]
     report = posterior_of_run(
-        run.folder, chains=settings.chains, sweeps=settings.sweeps, seed=settings.seed
+        run.folder,
+        chains=settings.chains,
+        sweeps=settings.sweeps,
+        seed=settings.seed,
+        with_filter=False,
     )
     batch = report["batch_posterior"]
     check = batch["convergence"]

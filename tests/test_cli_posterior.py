@@ -71,3 +71,12 @@ def test_bad_options_exit_2(run_folder, capsys, args, message):
 def test_a_folder_without_a_run_exits_2(tmp_path, capsys):
     assert main(["posterior", str(tmp_path / "none")]) == 2
     assert "no run" in capsys.readouterr().err
+
+
+def test_the_filter_section_can_be_left_out(run_folder):
+    with_filter = posterior_of_run(run_folder, chains=2, sweeps=3, seed=5)
+    without = posterior_of_run(run_folder, chains=2, sweeps=3, seed=5, with_filter=False)
+    assert without["filter"] is None and with_filter["filter"] is not None
+    for report in (with_filter, without):
+        report["batch_posterior"].pop("seconds")
+    assert finite(without["batch_posterior"]) == finite(with_filter["batch_posterior"])

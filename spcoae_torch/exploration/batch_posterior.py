@@ -55,8 +55,11 @@ def posterior_of_run(
     burn_in: int | None = None,
     split_merge: int | None = None,
     seed: int = 0,
+    with_filter: bool = True,
 ) -> dict[str, Any]:
-    """The report ``spcoae posterior`` prints (see the module)."""
+    """The report ``spcoae posterior`` prints (see the module); ``with_filter=False`` leaves
+    the ``filter`` section out (``None``) without restoring the run's particles (the
+    experiments' ceiling reads only the batch posterior)."""
     from spcoae_torch.engine import paper_model
     from spcoae_torch.engine.gibbs import (
         GibbsSampler,
@@ -164,6 +167,9 @@ def posterior_of_run(
         "word_predictive": predictive if predictive == "paper" else f"{predictive} {POLYA_NOTE}",
         "batch_posterior": batch,
     }
+    if not with_filter:
+        out["filter"] = None
+        return out
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -50,7 +50,8 @@ def test_the_ceiling_is_the_random_start_chains_expected_ari(full):
     assert list(row) == CEILING_COLUMNS
     # "nearest" sorts before "random": its trial 0 gave the data set
     assert row["run"] == f"{RUNS}/nearest/trial0" and row["observations"] == "44"
-    report = posterior_of_run(full / row["run"], chains=2, sweeps=40, seed=3)["batch_posterior"]
+    report = posterior_of_run(full / row["run"], chains=2, sweeps=40, seed=3, with_filter=False)
+    report = report["batch_posterior"]
     chains = report["convergence"]["chains"]
     assert [c["start"] for c in chains] == ["truth", "random"]
     rhat = report["convergence"]["rhat_log_joint"]
