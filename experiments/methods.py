@@ -28,6 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from spcoae_torch.errors import UserError
+from spcoae_torch.experiments.runner import CHECKPOINT_EVERY
 from spcoae_torch.exploration.config import (
     FilterConfig,
     ModelConfig,
@@ -110,7 +111,9 @@ class Method:
     ) -> RunConfig:
         """A run of this method: its planner, particles (``@R=`` wins over ``particles``),
         modalities, and the experiment's pseudo-observations ``J`` where it takes one;
-        ``values`` are the other :class:`RunConfig` fields (``env``, ``seed``, ...)."""
+        ``values`` are the other :class:`RunConfig` fields (``env``, ``seed``, ...); a
+        checkpoint every :data:`CHECKPOINT_EVERY` steps unless they say otherwise."""
+        values.setdefault("checkpoint_every", CHECKPOINT_EVERY)
         return RunConfig(
             planner=self.planner_config({"num_pseudo": pseudo} if pseudo is not None else {}),
             filter=FilterConfig(particles=self.particles or particles, **values.pop("filter", {})),

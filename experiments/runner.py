@@ -43,6 +43,7 @@ from spcoae_torch.exploration.run_store import CONFIG, LOG, RunFolder
 
 __all__ = [
     "ATTEMPTS",
+    "CHECKPOINT_EVERY",
     "FAILURE_COLUMNS",
     "Run",
     "SweepFailed",
@@ -58,6 +59,10 @@ __all__ = [
 
 #: Tries per run: the first and one retry.
 ATTEMPTS = 2
+#: Steps between an experiment run's checkpoints: writing one costs about 20 ms at R = 1000
+#: (an eighth of a 0.8 m run's time at one per step); a resumed run replays at most 9 logged
+#: steps, which gives the same run.
+CHECKPOINT_EVERY = 10
 #: The columns of ``failures.csv``.
 FAILURE_COLUMNS = ["run", "folder", "outcome", "attempts", "error", "first_error"]
 

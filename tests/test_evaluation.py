@@ -52,3 +52,43 @@ def test_learning_scores_are_weighted_scikit_learn_aris(pf):
         for r in range(60)
     )
     assert scores["ari_i"] == pytest.approx(step, abs=1e-10)
+
+
+def _words(model, word):
+    encoded = model.encode({"words": [word]}, device=torch.device("cpu"), dtype=torch.float64)
+    return encoded["words"]
+
+
+def _flat_argmax(model, n_ci, stats, given):
+    best = model.log_joint(n_ci, stats, given).flatten(-2).argmax(-1)
+    return best // model.K, best % model.K
+
+
+def test_map_assignment_is_the_flat_argmax_of_the_log_joint(pf):
+    """Position alone takes the [R, K] path, position + words the [R, L, K] one; both equal
+    argmax over the flattened log joint on every particle and candidate."""
+    for given in (
+        {"position": CANDIDATES.unsqueeze(1)},
+        {
+            "position": CANDIDATES[:2].unsqueeze(1),
+            "words": torch.stack([_words(pf.model, w) for w in ("kitchen", "bedroom")]).unsqueeze(
+                1
+            ),
+        },
+    ):
+        got = pf.model.map_assignment(pf.state.n_ci, pf.state.stats, given)
+        want = _flat_argmax(pf.model, pf.state.n_ci, pf.state.stats, given)
+        assert torch.equal(got[0], want[0]) and torch.equal(got[1], want[1])
+
+
+def test_map_assignment_breaks_ties_as_the_flat_argmax():
+    """Equal maxima at (l, k) = (0, 1) and (1, 0), and at every empty slot of an empty
+    particle: the first in (l, k) order wins, (0, 1) and (0, 0), not the first k's best l."""
+    f = ParticleFilter(paper_model(), 2, seed=0)
+    n_ci = torch.zeros_like(f.state.n_ci)
+    n_ci[0, 0, 1] = n_ci[0, 1, 0] = 1.0  # particle 0: two tied cells; particle 1: empty
+    given = {"position": CANDIDATES[:1].unsqueeze(1)}  # the position predictive of no data
+    concept, position = f.model.map_assignment(n_ci, f.state.stats, given)
+    assert concept.tolist() == [[0, 0]] and position.tolist() == [[1, 0]]
+    want_concept, want_position = _flat_argmax(f.model, n_ci, f.state.stats, given)
+    assert torch.equal(concept, want_concept) and torch.equal(position, want_position)

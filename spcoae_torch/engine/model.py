@@ -107,6 +107,40 @@ class SpatialConceptModel:
             total = total + (lp.unsqueeze(-1) if c.attach == "C" else lp.unsqueeze(-2))
         return total
 
+    def map_assignment(
+        self, n_ci: Tensor, stats: Mapping[str, Stats], encoded: Encoded
+    ) -> tuple[Tensor, Tensor]:
+        """The MAP ``(concept, position)`` of Eq. (qn), each ``[*B, R]``: the argmax of
+        :meth:`log_joint` over its flattened ``[L, K]``, the first maximum in ``(l, k)`` order.
+
+        One concept at a time: row ``l`` of the log joint is the same sum of the same floats
+        as in :meth:`log_joint` (so equal maxima are equal here too), and a later row replaces
+        the best only where it is strictly larger. Memory ``[*B, R, K]`` instead of
+        ``[*B, R, L, K]``; about 1.3x faster at R = 1000 (the full tensor leaves the cache).
+        """
+        terms = [
+            (c.attach, c.log_predictive(stats[c.name], encoded[c.name]))
+            for c in self.components
+            if c.name in encoded
+        ]
+        prior = self.prior.log_prob(n_ci)  # [R, L, K]
+
+        def row(concept: int) -> Tensor:  # log q̃(concept, ·): [*B, R, K]
+            total = prior[..., concept, :]
+            for attach, lp in terms:  # lp: [*B, R, L] on C, [*B, R, K] on i
+                total = total + (lp[..., concept, None] if attach == "C" else lp)
+            return total
+
+        best_value, best_position = row(0).max(-1)  # the first maximum over k
+        best_concept = torch.zeros_like(best_position)
+        for concept in range(1, self.L):
+            value, position = row(concept).max(-1)
+            better = value > best_value
+            best_value = torch.where(better, value, best_value)
+            best_position = torch.where(better, position, best_position)
+            best_concept = torch.where(better, concept, best_concept)
+        return best_concept, best_position
+
     def assign(
         self,
         n_ci: Tensor,

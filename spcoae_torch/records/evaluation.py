@@ -29,15 +29,15 @@ def predictive_assignments(
     chunk: int = 32,
 ) -> tuple[Tensor, Tensor]:
     """MAP (C, i) of every candidate under every particle: ``given`` ``[A, *event]`` ->
-    ``(concepts [R, A], positions [R, A])``. Memory: ``chunk · R · L · K`` values."""
+    ``(concepts [R, A], positions [R, A])`` (:meth:`SpatialConceptModel.map_assignment`).
+    Memory: ``chunk · R · K`` values for the position alone, ``chunk · R · L · K`` otherwise."""
     A = next(iter(given.values())).shape[0]
     concepts, positions = [], []
     for start in range(0, A, chunk):
         part = {name: x[start : start + chunk].unsqueeze(1) for name, x in given.items()}
-        flat = model.log_joint(state.n_ci, state.stats, part).flatten(-2)  # [a, R, L K]
-        best = flat.argmax(-1)
-        concepts.append(best // model.K)
-        positions.append(best % model.K)
+        concept, position = model.map_assignment(state.n_ci, state.stats, part)  # [a, R]
+        concepts.append(concept)
+        positions.append(position)
     return torch.cat(concepts).T, torch.cat(positions).T
 
 
