@@ -41,7 +41,11 @@ from spcoae_torch.experiments.ceiling import (  # noqa: E402
 from spcoae_torch.experiments.curves import METRICS, curve_columns, curve_rows, curves_figure  # noqa: E402
 from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density, Home, quiet_environment  # noqa: E402
 from spcoae_torch.experiments.methods import Method  # noqa: E402
-from spcoae_torch.experiments.pictures import comparison_figure, representative  # noqa: E402
+from spcoae_torch.experiments.pictures import (  # noqa: E402
+    comparison_figure,
+    order_figure,
+    representative,
+)
 from spcoae_torch.experiments.place_pairs import (  # noqa: E402
     PAIR_COLUMNS,
     SUMMARY_COLUMNS,
@@ -191,6 +195,22 @@ def write_pictures(results, methods, homes, mode: str, out: Path, density: Densi
         plt.close(fig)
 
 
+def write_orders(results, methods, homes, mode: str, out: Path, density: Density) -> None:
+    """``orders/<home>.png``: the exploration order of trial 0 (the same seed) per method."""
+    (out / "orders").mkdir(parents=True, exist_ok=True)
+    for home in homes:
+        env = quiet_environment(home.spec, mode, density)
+        panels = [
+            (f"{method.label}, trial {run.trial}", run.folder)
+            for method in methods
+            for run in select(results, home=home.name, group=method.folder)[:1]
+        ]
+        if panels:
+            fig = order_figure(env, panels, f"{home.name}: where each method went, in order")
+            fig.savefig(out / "orders" / f"{home.name}.png", dpi=80)
+            plt.close(fig)
+
+
 def aggregate(
     results: Sequence[RunResult],
     methods: Sequence[Method],
@@ -214,4 +234,5 @@ def aggregate(
     write_csv(out / "place_pairs_summary.csv", summary_rows(pairs, methods), SUMMARY_COLUMNS)
     if pictures:
         write_pictures(results, methods, homes, mode, out, density)
+        write_orders(results, methods, homes, mode, out, density)
     return rows

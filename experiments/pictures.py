@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from spcoae_torch.envs import DEFAULT_SPACING, Environment  # noqa: E402
-from spcoae_torch.records.figures import draw_learned  # noqa: E402
+from spcoae_torch.records.figures import draw_learned, draw_order  # noqa: E402
 
 
 def ideal_model(env: Environment) -> tuple[np.ndarray, np.ndarray]:
@@ -101,6 +101,28 @@ def comparison_figure(
     draw_ideal(axes[0], env, "(a) Ideal")
     for index, (ax, (name, folder)) in enumerate(zip(axes[1:], panels, strict=True)):
         draw_run(ax, env, folder, f"({chr(ord('b') + index)}) {name}")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def order_figure(
+    env: Environment, panels: Sequence[tuple[str, Path]], title: str = ""
+) -> plt.Figure:
+    """One panel per (title, run folder): the order in which that run visited the candidates
+    (its ``steps.csv``) and its A* route (its checkpoint; left out if it cannot be rebuilt)."""
+    from spcoae_torch.experiments.results import read_steps
+    from spcoae_torch.exploration.session import restore_explorer
+
+    fig, axes = panel_grid(len(panels))
+    for ax, (name, folder) in zip(axes, panels, strict=True):
+        order = read_steps(folder / "steps.csv").get("candidate", np.zeros(0)).astype(int)
+        try:
+            path = np.asarray(restore_explorer(folder, env).state.path)
+        except Exception:  # noqa: BLE001 - the order alone still says where it went
+            path = None
+        draw_order(ax, env, order.tolist(), path, title=name)
     if title:
         fig.suptitle(title)
     fig.tight_layout()

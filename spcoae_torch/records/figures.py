@@ -155,6 +155,59 @@ def draw_learned(
         )
 
 
+def first_visits(order: Sequence[int], count: int) -> np.ndarray:
+    """``[count]`` the step (1-based) at which each candidate was first visited, 0 if never:
+    ``order [T]`` is the candidate of each step."""
+    steps = np.zeros(count, dtype=int)
+    for step, candidate in enumerate(order, start=1):
+        if steps[candidate] == 0:
+            steps[candidate] = step
+    return steps
+
+
+def draw_order(
+    ax: plt.Axes,
+    env: Environment,
+    order: Sequence[int],
+    path: np.ndarray | None = None,
+    *,
+    numbered: int = 10,
+    title: str = "",
+) -> None:
+    """Where the robot went, in order: each candidate coloured by the step of its first visit
+    (``order [T]``, the candidate of each step; viridis, early dark), never-visited ones grey,
+    the first ``numbered`` visits labelled with their step, and ``path [P, 2]`` (the A* route)
+    as a line."""
+    draw_map(ax, env.map)
+    steps = first_visits(order, len(env.candidates))
+    seen = steps > 0
+    xy = env.candidates
+    ax.scatter(*xy[~seen].T, s=14, c="#bbbbbb", edgecolors="none", zorder=3)
+    ax.scatter(
+        *xy[seen].T,
+        s=26,
+        c=steps[seen],
+        cmap="viridis",
+        edgecolors="black",
+        linewidths=0.3,
+        vmin=1,
+        vmax=max(int(steps.max()), 2),
+        zorder=4,
+    )
+    for candidate in np.flatnonzero((steps > 0) & (steps <= numbered)):
+        ax.annotate(
+            str(steps[candidate]),
+            xy[candidate],
+            fontsize=7,
+            xytext=(3, 3),
+            textcoords="offset points",
+            zorder=5,
+        )
+    if path is not None and len(path) > 1:
+        ax.plot(path[:, 0], path[:, 1], "-", color="#d62728", lw=0.7, alpha=0.6, zorder=2)
+    _frame(ax, env.map, title)
+
+
 def learned_legend(visited: bool = True, path: bool = True) -> list[Any]:
     """Legend handles for :func:`draw_learned`'s marks."""
     grey = "#7f7f7f"
