@@ -15,7 +15,9 @@ planner with pseudo-utterances as long as utterances seen so far. Composes
   for ``patience`` consecutive steps), the step at which learning stopped (the padded ARI of C
   within 0.05 of its final value from then on, :func:`learning_stopped_step`), where the rules
   of :data:`STOPPING_RULES` would have stopped, the step each area was first visited, and
-  whether the bathroom and the toilet ended in different concepts (:func:`apart`).
+  whether the bathroom and the toilet ended in different concepts (:func:`apart`), and which
+  areas' position distributions have a word of the area's room-type name among their top-5
+  words by PMI (:func:`named_areas`; ``areas_named`` counts them).
 
 Optional modalities (``modalities=["embedding"]``, ``spcoae exp2 --modality embedding``): the
 teacher (:class:`Speaker`) gives each modality whose source is the sentence (the embedding)
@@ -30,6 +32,7 @@ from __future__ import annotations
 import csv
 import functools
 import json
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -47,6 +50,7 @@ from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density  # noqa: E402
 from spcoae_torch.experiments.runner import CHECKPOINT_EVERY  # noqa: E402
 from spcoae_torch.exploration.config import configure  # noqa: E402
 from spcoae_torch.exploration.explorer import Explorer, Step  # noqa: E402
+from spcoae_torch.exploration.learned import heaviest_particle  # noqa: E402
 from spcoae_torch.exploration.modalities import SENTENCE, parse_modality  # noqa: E402
 from spcoae_torch.exploration.monitor import LearnedView, learned_view  # noqa: E402
 from spcoae_torch.exploration.run_store import RunFolder  # noqa: E402
@@ -62,6 +66,8 @@ SNAPSHOTS = (5, 20, 25, 80)
 STOPPING_RULES = ((0.1, 3), (0.25, 3), (0.25, 5), (0.5, 5), (0.5, 10))
 #: The room types whose concepts :func:`apart` compares (the bag of words merged them).
 APART = ("bathroom", "toilet/restroom")
+#: Words of a room type's name that say no room on their own (:func:`naming_words`).
+GENERIC_WORDS = frozenset({"room"})
 #: What :func:`run_seeds` averages over the seeds.
 SEED_KEYS = (
     "ari_C_padded",
@@ -69,6 +75,7 @@ SEED_KEYS = (
     "areas_visited",
     "all_areas_step",
     "apart",
+    "areas_named",
     "learning_stopped_step",
     "stopping_step",
 )
@@ -155,6 +162,35 @@ def apart(explorer: Explorer, places: Sequence[int]) -> float:
     place_of = torch.as_tensor(explorer.env.place_of, device=concepts.device)
     first, second = (concepts[:, place_of == p].mode(-1).values for p in places)
     return float((pf.weights() * (first != second).to(pf.weights().dtype)).sum())
+
+
+def naming_words(room_type: str) -> set[str]:
+    """The words of a room type's own name that say which room it is (lowercase, split at
+    anything but a letter, :data:`GENERIC_WORDS` left out): ``"toilet/restroom"`` -> toilet,
+    restroom; ``"living_room"`` -> living."""
+    return {w for w in re.split(r"[^a-z]+", room_type.lower()) if w and w not in GENERIC_WORDS}
+
+
+def named_areas(explorer: Explorer, room_types: Sequence[str], top: int = 5) -> dict[str, bool]:
+    """Place name -> whether the ``top`` words by PMI of its position distribution in the best
+    particle (the one :func:`learned_view` draws; the distribution most of the place's
+    candidates get through the predictive padding) include a word naming its room type
+    (:func:`naming_words` of ``room_types[place]``). A place whose distribution has no words
+    is not named."""
+    pf = explorer.filter
+    view = learned_view(explorer, top)
+    _, positions = padded_assignments(
+        pf.model, pf.state, explorer.given_candidates, explorer.history
+    )
+    best = positions[heaviest_particle(pf)].cpu().numpy()  # [A]
+    named = {}
+    for place, name in enumerate(explorer.env.place_names):
+        slots = best[explorer.env.place_of == place]
+        if slots.size == 0:
+            continue
+        words = {w for w, _ in view.words.get(int(np.bincount(slots).argmax()), [])[:top]}
+        named[name] = bool(words & naming_words(room_types[place]))
+    return named
 
 
 def stopping_step(
@@ -361,6 +397,7 @@ def run_experiment2(
     room_types = teachers[0].room_types
     pair = [room_types.index(t) for t in APART] if set(APART) <= set(room_types) else None
     first = areas_first_visited(explorer)
+    named = named_areas(explorer, room_types) if words else {}
     result = {
         **summary,
         "stop_below": stop_below if stop_below is not None else "10% of the running max",
@@ -375,6 +412,8 @@ def run_experiment2(
         "areas_visited": sum(v is not None for v in first.values()),
         "all_areas_step": None if None in first.values() else max(first.values()),
         "apart": None if pair is None else apart(explorer, pair),
+        "named_areas": named,
+        "areas_named": None if not words else sum(named.values()),
         "words_heard": words,
         "revisit": revisit,
         "vocabulary": seen[0].filter.model.component("words").vocabulary_size,

@@ -15,8 +15,14 @@ import pytest
 import torch
 from shared_data import data_required, need
 
-from spcoae_torch.experiments.exp2 import run_experiment2, stopping_step
-from spcoae_torch.language.sentences import CORPUS_FILE, SentenceWarning, load_sentences
+from spcoae_torch.envs import load_environment
+from spcoae_torch.experiments.exp2 import naming_words, run_experiment2, stopping_step
+from spcoae_torch.language.sentences import (
+    CORPUS_FILE,
+    SentenceWarning,
+    load_sentences,
+    place_room_types,
+)
 from spcoae_torch.paths import room_sentences_root
 
 
@@ -100,3 +106,23 @@ def test_stopping_step():
     assert stopping_step([5.0, 0.5, 2.0, 0.3], threshold=1.0, patience=2) is None
     # by default 10 % of the running maximum: 0.0 at step 1 never counts as converged
     assert stopping_step([0.0, 2.0, 0.3, 0.1, 0.15, 0.1, 0.1]) == 6
+
+
+def test_naming_words():
+    assert naming_words("toilet/restroom") == {"toilet", "restroom"}
+    assert naming_words("living_room") == {"living"}
+    assert naming_words("Bedroom") == {"bedroom"}
+
+
+def test_named_areas_follow_the_pmi_words(mini):
+    """A named area's room-type word is among the top-5 PMI words (pmi.json, last step) of a
+    distribution; an area none of whose words appear there is not named."""
+    out, result = mini
+    named = result["named_areas"]
+    assert named and result["areas_named"] == sum(named.values())
+    env = load_environment("flat6")
+    types = dict(zip(env.place_names, place_room_types(env), strict=True))
+    pmi = json.loads((out / "pmi.json").read_text())["15"]
+    top = {w for words in pmi.values() for w, _ in words}
+    for area, is_named in named.items():
+        assert is_named <= bool(top & naming_words(types[area]))
