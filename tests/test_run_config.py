@@ -93,6 +93,7 @@ def test_bad_values_are_refused_naming_the_field(settings, message):
         ("hyper.nu0=1", "hyper.nu0 must be > D - 1"),
         ("hyper.gama=1", "hyper has no key gama"),
         ("filter.resampling=best", "resampling must be one of"),
+        ("filter.dtype=float16", "dtype must be one of auto, float64, float32"),
         ("planner.form=x", "form must be one of"),
         ("planner.eta=fast", "planner.eta must be a number"),
         ("colour=red", "unknown key"),
@@ -223,3 +224,17 @@ def test_candidate_density_is_an_option_of_runs_and_experiments(tmp_path):
     assert expected_steps(runs) == env.n_candidates
     with pytest.raises(UserError, match="env.spacing"):
         configure(spacing=0.0)
+
+
+def test_the_precision_reaches_the_filter():
+    """``--dtype``: auto is float64 on the CPU; float32 is built as asked."""
+    import torch
+
+    from spcoae_torch.envs import load_environment
+    from spcoae_torch.exploration.session import build_explorer
+
+    env = load_environment("default:11")
+    for flags, dtype in (((), torch.float64), (("--dtype", "float32"), torch.float32)):
+        explorer = build_explorer(parse("--particles", "5", *flags), env)
+        assert explorer.filter.dtype == dtype
+        assert explorer.filter.state.n_ci.dtype == dtype

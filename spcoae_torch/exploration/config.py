@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import torch
 import yaml
 
 from spcoae_torch.engine import RESAMPLERS, Hyperparameters
@@ -198,6 +199,13 @@ class FilterConfig:
         cli=False,
     )
     device: str = option("cpu", "cpu, cuda or cuda:N", flag="device")
+    dtype: str = option(
+        "auto",
+        "floating-point precision of the particles' statistics and the planners: auto "
+        "(float64 on the CPU, float32 on a GPU), float64 or float32",
+        choices=("auto", "float64", "float32"),
+        flag="dtype",
+    )
     rejuvenate: int = option(
         0,
         "resample-move rejuvenation: Gibbs sweeps over past observations after resampling "
@@ -219,6 +227,12 @@ class FilterConfig:
         "(concepts, position distributions and places in turn)",
         flag="rejuvenate-split-merge",
     )
+
+    def torch_dtype(self) -> torch.dtype:
+        """The precision :attr:`dtype` names (``auto``: float64 on the CPU, else float32)."""
+        if self.dtype == "auto":
+            return torch.float64 if self.device == "cpu" else torch.float32
+        return getattr(torch, self.dtype)
 
     def __post_init__(self) -> None:
         _positive_int(self.particles, "filter.particles (--particles)")

@@ -15,7 +15,6 @@ from typing import Any
 
 import matplotlib.pyplot as plt
 import numpy as np
-import torch
 from tqdm import tqdm
 
 from spcoae_torch.engine import ParticleFilter, paper_model
@@ -74,7 +73,7 @@ def build_explorer(config: RunConfig, env: Environment | None = None) -> Explore
         seed=config.seed,
         resampling=config.filter.resampling,
         ess_threshold=config.filter.ess_threshold,
-        dtype=torch.float64 if config.filter.device == "cpu" else torch.float32,
+        dtype=config.filter.torch_dtype(),
         rejuvenate=config.filter.rejuvenate,
         rejuvenate_window=config.filter.rejuvenate_window,
         rejuvenate_every=config.filter.rejuvenate_every,
