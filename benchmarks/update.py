@@ -1,12 +1,18 @@
 """Time one particle-filter update (Algorithm 1) after 100 observations, K = L = 10.
 
     python benchmarks/update.py [--json] [--repeats N] [--particles 10 100 1000 10000]
+                                [--dtype float64 float32] [--compile]
 
 Each row: the median over ``--repeats`` updates of the time of one update (sampling,
-weighting and multinomial resampling of all particles), on the CPU and, when present, CUDA.
+weighting and multinomial resampling of all particles), on the CPU and, when present, CUDA;
+``--dtype`` adds a row per precision (default: float64 on the CPU, float32 on CUDA).
+``--compile`` adds rows with the model's ``log_joint`` (Eq. qn, most of an update) through
+``torch.compile``, its compile time apart; where no compiler works the row says so.
 """
 
 from __future__ import annotations
+
+import time
 
 import torch
 from common import WORDS, devices, emit, learned_filter, median_seconds, parser
@@ -18,31 +24,54 @@ def main() -> None:
     p = parser(__doc__)
     p.add_argument("--particles", type=int, nargs="+", default=[10, 100, 1000, 10000])
     p.add_argument("--observations", type=int, default=100)
+    p.add_argument("--dtype", nargs="+", choices=["float64", "float32"], default=None)
+    p.add_argument("--compile", action="store_true", help="add torch.compile rows")
     args = p.parse_args()
     rows = []
     for device in devices():
-        dtype = torch.float64 if device.type == "cpu" else torch.float32
-        for R in args.particles:
-            pf = learned_filter(args.observations, R, device, dtype)
-            obs = Observation(position=[0.5, -0.5], words=[WORDS[3]])
-            seconds = median_seconds(
-                lambda pf=pf, obs=obs: pf.update(obs), repeats=args.repeats, device=device
+        default = "float64" if device.type == "cpu" else "float32"
+        for name in args.dtype or [default]:
+            dtype = getattr(torch, name)
+            for R in args.particles:
+                for compiled in (False, True) if args.compile else (False,):
+                    rows.append(row(args, device, dtype, R, compiled))
+    emit(rows, ["R", "device", "dtype", "compiled", "threads", "ms", "us_per_particle"], args.json)
+
+
+def row(args, device: torch.device, dtype: torch.dtype, R: int, compiled: bool) -> dict:
+    """One timed row; ``compiled``: ``log_joint`` through ``torch.compile`` (compiled and
+    checked against the eager result before the timing)."""
+    pf = learned_filter(args.observations, R, device, dtype)
+    obs = Observation(position=[0.5, -0.5], words=[WORDS[3]])
+    status = "no"
+    if compiled:
+        eager = pf.model.log_joint
+        start = time.perf_counter()
+        try:
+            pf.model.log_joint = torch.compile(eager, dynamic=False)
+            state, encoded = pf.state, {k: v[None] for k, v in pf.encode(obs).items()}
+            same = torch.allclose(
+                pf.model.log_joint(state.n_ci, state.stats, encoded),
+                eager(state.n_ci, state.stats, encoded),
             )
-            rows.append(
-                {
-                    "R": R,
-                    "K": 10,
-                    "L": 10,
-                    "observations": args.observations,
-                    "device": device.type,
-                    "dtype": str(dtype).removeprefix("torch."),
-                    "threads": torch.get_num_threads(),
-                    "median_s": seconds,
-                    "ms": seconds * 1e3,
-                    "us_per_particle": seconds * 1e6 / R,
-                }
-            )
-    emit(rows, ["R", "device", "dtype", "threads", "ms", "us_per_particle"], args.json)
+            status = f"yes ({time.perf_counter() - start:.0f} s to compile, same: {same})"
+        except Exception as error:  # noqa: BLE001 - no compiler here: say so, time eager
+            pf.model.log_joint = eager
+            status = f"unavailable ({type(error).__name__}), eager"
+    seconds = median_seconds(lambda: pf.update(obs), repeats=args.repeats, device=device)
+    return {
+        "R": R,
+        "K": 10,
+        "L": 10,
+        "observations": args.observations,
+        "device": device.type,
+        "dtype": str(dtype).removeprefix("torch."),
+        "compiled": status,
+        "threads": torch.get_num_threads(),
+        "median_s": seconds,
+        "ms": seconds * 1e3,
+        "us_per_particle": seconds * 1e6 / R,
+    }
 
 
 if __name__ == "__main__":
