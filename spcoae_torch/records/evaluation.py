@@ -51,13 +51,21 @@ def padded_assignments(
 
     A candidate already observed keeps the assignment of its latest observation
     (``observed_candidates`` is the candidate of each observation, in order); the others get
-    :func:`predictive_assignments`.
+    :func:`predictive_assignments` (computed for those only).
     """
-    pad_c, pad_i = predictive_assignments(model, state, given)
+    A = next(iter(given.values())).shape[0]
+    device = state.concepts.device
     latest: dict[int, int] = {a: n for n, a in enumerate(observed_candidates)}
+    pad_c = torch.empty(state.num_particles, A, dtype=torch.long, device=device)
+    pad_i = torch.empty_like(pad_c)
+    unseen = torch.tensor([a for a in range(A) if a not in latest], dtype=torch.long)
+    if unseen.numel():
+        unseen = unseen.to(device)
+        part = {name: x[unseen] for name, x in given.items()}
+        pad_c[:, unseen], pad_i[:, unseen] = predictive_assignments(model, state, part)
     if latest:
-        cand = torch.tensor(list(latest), device=pad_c.device)
-        obs = torch.tensor(list(latest.values()), device=pad_c.device)
+        cand = torch.tensor(list(latest), device=device)
+        obs = torch.tensor(list(latest.values()), device=device)
         pad_c[:, cand] = state.concepts[:, obs]
         pad_i[:, cand] = state.positions[:, obs]
     return pad_c, pad_i
