@@ -50,7 +50,6 @@ from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density  # noqa: E402
 from spcoae_torch.experiments.runner import CHECKPOINT_EVERY  # noqa: E402
 from spcoae_torch.exploration.config import configure  # noqa: E402
 from spcoae_torch.exploration.explorer import Explorer, Step  # noqa: E402
-from spcoae_torch.exploration.learned import heaviest_particle  # noqa: E402
 from spcoae_torch.exploration.modalities import SENTENCE, parse_modality  # noqa: E402
 from spcoae_torch.exploration.monitor import LearnedView, learned_view  # noqa: E402
 from spcoae_torch.exploration.run_store import RunFolder  # noqa: E402
@@ -177,15 +176,10 @@ def named_areas(explorer: Explorer, room_types: Sequence[str], top: int = 5) -> 
     candidates get through the predictive padding) include a word naming its room type
     (:func:`naming_words` of ``room_types[place]``). A place whose distribution has no words
     is not named."""
-    pf = explorer.filter
     view = learned_view(explorer, top)
-    _, positions = padded_assignments(
-        pf.model, pf.state, explorer.given_candidates, explorer.history
-    )
-    best = positions[heaviest_particle(pf)].cpu().numpy()  # [A]
     named = {}
     for place, name in enumerate(explorer.env.place_names):
-        slots = best[explorer.env.place_of == place]
+        slots = view.positions[explorer.env.place_of == place]
         if slots.size == 0:
             continue
         words = {w for w, _ in view.words.get(int(np.bincount(slots).argmax()), [])[:top]}

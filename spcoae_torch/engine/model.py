@@ -116,7 +116,8 @@ class SpatialConceptModel:
         One concept at a time: row ``l`` of the log joint is the same sum of the same floats
         as in :meth:`log_joint` (so equal maxima are equal here too), and a later row replaces
         the best only where it is strictly larger. Memory ``[*B, R, K]`` instead of
-        ``[*B, R, L, K]``; about 1.3x faster at R = 1000 (the full tensor leaves the cache).
+        ``[*B, R, L, K]``; 1.2x faster at A = 52, R = 1000 (one thread; the full tensor leaves the
+        cache).
         """
         terms = [
             (c.attach, c.log_predictive(stats[c.name], encoded[c.name]))

@@ -36,6 +36,7 @@ class LearnedView:
     covariances: np.ndarray  # [K', 2, 2]
     slot_concepts: np.ndarray  # [K'] the most associated concept of each
     words: dict[int, list[tuple[str, float]]]  # top PMI words per slot (if words are learned)
+    positions: np.ndarray  # [A] padded position distribution of every candidate
 
     def draw(
         self,
@@ -76,10 +77,10 @@ def learned_view(explorer: Explorer, top: int = 5) -> LearnedView:
     particle ``concepts.yaml`` holds)."""
     pf = explorer.filter
     best = heaviest_particle(pf)
-    concepts, _ = padded_assignments(
+    concepts, positions = padded_assignments(
         pf.model, pf.state, explorer.given_candidates, explorer.history
     )
-    concepts = concepts[best]
+    concepts, positions = concepts[best], positions[best]
     means = pf.posterior_means()
     n_ci = pf.state.n_ci[best]
     slots = torch.nonzero(n_ci.sum(0) > 0).flatten().tolist()
@@ -98,7 +99,9 @@ def learned_view(explorer: Explorer, top: int = 5) -> LearnedView:
                 top,
             )
             break
-    return LearnedView(concepts.cpu().numpy(), slots, mu, sigma, slot_concepts, words)
+    return LearnedView(
+        concepts.cpu().numpy(), slots, mu, sigma, slot_concepts, words, positions.cpu().numpy()
+    )
 
 
 def learned_figure(explorer: Explorer, title: str = "", legend: bool = True) -> plt.Figure:

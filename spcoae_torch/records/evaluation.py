@@ -56,18 +56,16 @@ def padded_assignments(
     A = next(iter(given.values())).shape[0]
     device = state.concepts.device
     latest: dict[int, int] = {a: n for n, a in enumerate(observed_candidates)}
+    cand = torch.tensor(list(latest), dtype=torch.long, device=device)
+    obs = torch.tensor(list(latest.values()), dtype=torch.long, device=device)
+    unseen = torch.ones(A, dtype=torch.bool, device=device).index_fill_(0, cand, False)
     pad_c = torch.empty(state.num_particles, A, dtype=torch.long, device=device)
     pad_i = torch.empty_like(pad_c)
-    unseen = torch.tensor([a for a in range(A) if a not in latest], dtype=torch.long)
-    if unseen.numel():
-        unseen = unseen.to(device)
+    if unseen.any():
         part = {name: x[unseen] for name, x in given.items()}
         pad_c[:, unseen], pad_i[:, unseen] = predictive_assignments(model, state, part)
-    if latest:
-        cand = torch.tensor(list(latest), device=device)
-        obs = torch.tensor(list(latest.values()), device=device)
-        pad_c[:, cand] = state.concepts[:, obs]
-        pad_i[:, cand] = state.positions[:, obs]
+    pad_c[:, cand] = state.concepts[:, obs]
+    pad_i[:, cand] = state.positions[:, obs]
     return pad_c, pad_i
 
 

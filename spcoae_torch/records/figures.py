@@ -159,9 +159,8 @@ def first_visits(order: Sequence[int], count: int) -> np.ndarray:
     """``[count]`` the step (1-based) at which each candidate was first visited, 0 if never:
     ``order [T]`` is the candidate of each step."""
     steps = np.zeros(count, dtype=int)
-    for step, candidate in enumerate(order, start=1):
-        if steps[candidate] == 0:
-            steps[candidate] = step
+    candidates, first = np.unique(np.asarray(order, dtype=int), return_index=True)
+    steps[candidates] = first + 1
     return steps
 
 
