@@ -23,7 +23,7 @@ from typing import Any, Literal
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Attachment, Component, Stats, one_hot_slots
+from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot
 
 Predictive = Literal["paper", "polya"]
 
@@ -144,6 +144,10 @@ class BagOfWords(Component):
         total = counts.sum(-1)  # [R, L]
         words = x.sum(-1)  # [*B, R|1]
         if self.predictive == "paper":
+            if x.dim() == 2 and x.shape[0] == 1:  # one bag for all particles (the filter)
+                heard = x[0].nonzero().squeeze(-1)  # only the words of the bag: [G_S]
+                dot = torch.log(counts[..., heard] + self.beta) @ x[0, heard]  # [R, L]
+                return dot - torch.xlogy(words.unsqueeze(-1), total + G * self.beta)
             log_phi = torch.log(counts + self.beta)  # [R, L, G]
             if x.shape[-2] == 1:
                 dot = torch.einsum("...g,rlg->...rl", x.squeeze(-2), log_phi)
@@ -169,8 +173,7 @@ class BagOfWords(Component):
 
     def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         counts, x = self._pad(stats["counts"]), self._pad(x)
-        onehot = one_hot_slots(slot, counts.shape[-2], counts.dtype)  # [*B, R, L]
-        return {"counts": counts + onehot.unsqueeze(-1) * x.unsqueeze(-2)}
+        return {"counts": add_to_slot(counts, slot, x, event_dims=1)}
 
     def remove(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         """The downdate of :meth:`update`: ``t_lg -= S_g`` in slot ``slot [*B, R]``. Both the
@@ -178,8 +181,7 @@ class BagOfWords(Component):
         the vocabulary grew is removed from counts that grew since (and the other way round).
         Counts are integers, so the downdate is exact."""
         counts, x = self._pad(stats["counts"]), self._pad(x)
-        onehot = one_hot_slots(slot, counts.shape[-2], counts.dtype)  # [*B, R, L]
-        return {"counts": counts - onehot.unsqueeze(-1) * x.unsqueeze(-2)}
+        return {"counts": add_to_slot(counts, slot, -x, event_dims=1)}
 
     def exchangeable(self, x: Tensor) -> bool:
         """The Pólya predictive always is; the paper's plug-in product only when no bag of

@@ -149,9 +149,27 @@ class Component(ABC):
         """Restore what :meth:`state_dict` returned."""
 
 
-def one_hot_slots(slot: Tensor, num_slots: int, dtype: torch.dtype) -> Tensor:
-    """``slot [*B, R]`` (long) -> one-hot ``[*B, R, S]`` in ``dtype``."""
-    return torch.nn.functional.one_hot(slot, num_slots).to(dtype)
+def add_to_slot(t: Tensor, slot: Tensor, value: Tensor | float, *, event_dims: int = 0) -> Tensor:
+    """``t`` with ``value`` added in slot ``slot`` of every particle (a new tensor).
+
+    Args:
+        t: statistics ``[*B', R, S, *E]`` (``event_dims = len(E)``), whose leading dims
+            broadcast against ``slot``'s.
+        slot: ``[*B, R]`` long, the slot of each (batch element, particle).
+        value: broadcastable to ``[*B, R, *E]`` (``−x`` takes ``x`` away).
+
+    Returns ``[*B, R, S, *E]``: the same floats as ``t + one_hot(slot) · value`` (adding 0 is
+    exact) for finite values, by one ``scatter_add_`` into a copy of ``t`` (2-3x faster than
+    the ``[*B, R, S, *E]`` product at R = 1000).
+    """
+    inner = t.shape[t.dim() - event_dims - 1 :]  # [S, *E]
+    event = inner[1:]
+    out = t.expand(*slot.shape, *inner).clone()
+    index = slot.reshape(*slot.shape, 1, *(1,) * event_dims).expand(*slot.shape, 1, *event)
+    src = torch.as_tensor(value, dtype=t.dtype, device=t.device)
+    if src.dim():
+        src = src.unsqueeze(src.dim() - event_dims)  # [*B, R|1, 1, *E]
+    return out.scatter_add_(slot.dim(), index, src.expand(*slot.shape, 1, *event))
 
 
 def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:

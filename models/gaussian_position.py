@@ -24,7 +24,7 @@ import pyro.distributions as dist
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Attachment, Component, Stats, one_hot_slots
+from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot
 from spcoae_torch.rng import seeded_from
 
 
@@ -68,6 +68,8 @@ class GaussianPosition(Component):
         self.dim = dim
         self.m0, self.kappa0, self.V0, self.nu0 = m0_t, float(kappa0), V0_t, float(nu0)
         self._prior_cache: dict[tuple[torch.device, torch.dtype], tuple[Tensor, Tensor]] = {}
+        scatter = V0_t + self.kappa0 * torch.outer(m0_t, m0_t)  # V0 + κ0 m0 m0ᵀ
+        self._planar_prior = (m0_t.tolist(), scatter.tolist())  # Python floats
 
     # -- observations -------------------------------------------------------------------------
     def validate(self, value: Any) -> None:
@@ -130,16 +132,20 @@ class GaussianPosition(Component):
     def log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
         """``log St(x | m_k, scale_k, df_k)`` of ``x [*B, R|1, D]`` in every slot: ``[*B, R, K]``.
 
-        The same arithmetic as Pyro's ``MultivariateStudentT.log_prob``, but the normaliser
-        and the Cholesky factor are computed once per slot ``[R, K]`` instead of once per
-        broadcast element ``[*B, R, K]`` (the candidates of a planner or of the padded ARI),
-        and the triangular solve of :func:`mahalanobis` is batched over those elements.
+        The same density as Pyro's ``MultivariateStudentT.log_prob``, but the normaliser and
+        the factor of the scale are computed once per slot ``[R, K]`` instead of once per
+        broadcast element ``[*B, R, K]`` (the candidates of a planner or of the padded ARI).
+        In the plane (``D == 2``, the paper's) in closed form (:meth:`_planar_log_predictive`);
+        otherwise with the Cholesky factor and the batched triangular solve of
+        :func:`mahalanobis`.
         """
         D = self.dim
         if x.shape[-1] != D:
             raise ValueError(
                 f"{self.name}: expected values of dimension {D}, got shape {tuple(x.shape)}"
             )
+        if D == 2:
+            return self._planar_log_predictive(stats, x)
         df, loc, tril = self.student_t(stats)
         log_norm = (
             tril.diagonal(dim1=-2, dim2=-1).log().sum(-1)
@@ -151,15 +157,43 @@ class GaussianPosition(Component):
         distance = mahalanobis(tril, loc, x.unsqueeze(-2))
         return -0.5 * (df + D) * torch.log1p(distance / df) - log_norm
 
+    def _planar_log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
+        """:meth:`log_predictive` for ``D = 2`` with no Cholesky factor and no ``lgamma``.
+
+        With the scale Σ = V (κ+1) / (κ ν') (ν' = df = ν − 1) the bivariate Student-t is
+
+            St(x) = Γ(ν'/2 + 1) / (Γ(ν'/2) ν' π |Σ|^½) · (1 + δᵀ Σ⁻¹ δ / ν')^−(ν'/2 + 1)
+                  = 1 / (2π |Σ|^½) · (1 + q)^−(ν'/2 + 1),
+
+        since Γ(ν'/2 + 1) = (ν'/2) Γ(ν'/2), where δ = x − m_k and, with V = [[a, b], [b, c]],
+        q = δᵀ Σ⁻¹ δ / ν' = (c δ₁² − 2 b δ₁ δ₂ + a δ₂²) κ / (|V| (κ + 1)) (Σ⁻¹ = adj(V) / |V|
+        · κ ν' / (κ + 1)) and |Σ| = |V| ((κ+1) / (κ ν'))². Per slot ``[R, K]``: three
+        coefficients, the exponent and the normaliser; per element: about ten flops and one
+        ``log1p``.
+        """
+        n, sum_x, sum_xx = stats["n"], stats["sum_x"], stats["sum_xx"]
+        (m0_1, m0_2), ((p11, p12), (_, p22)) = self._planar_prior
+        inv_kappa = (n + self.kappa0).reciprocal_()  # 1 / κ_k
+        s1 = sum_x[..., 0] + self.kappa0 * m0_1  # κ_k m_k, one coordinate at a time
+        s2 = sum_x[..., 1] + self.kappa0 * m0_2
+        m1, m2 = s1 * inv_kappa, s2 * inv_kappa
+        # V_k = V0 + κ0 m0 m0ᵀ + Σ x xᵀ − κ_k m_k m_kᵀ, entry by entry: [.., K] each
+        a = torch.sub(sum_xx[..., 0, 0], s1 * m1).add_(p11)
+        b = torch.sub(sum_xx[..., 1, 0], s1 * m2).add_(p12)
+        c = torch.sub(sum_xx[..., 1, 1], s2 * m2).add_(p22)
+        det = (a * c).sub_(b * b)
+        shrink = inv_kappa.add_(1.0)  # (κ + 1) / κ
+        inverse = (det * shrink).reciprocal_()
+        coef_11, coef_12, coef_22 = c.mul_(inverse), b.mul_(inverse.mul(-2.0)), a.mul_(inverse)
+        df = n + (self.nu0 - 1.0)
+        log_norm = det.sqrt_().mul_(shrink).div_(df).log_().add_(math.log(2.0 * math.pi))
+        d1 = x[..., None, 0] - m1  # [*B, R, K]
+        d2 = x[..., None, 1] - m2
+        q = (coef_11 * d1).add_(coef_12 * d2).mul_(d1).add_(coef_22 * d2 * d2)
+        return q.log1p_().mul_(df.mul_(-0.5).sub_(1.0)).sub_(log_norm)
+
     def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
-        onehot = one_hot_slots(slot, stats["n"].shape[-1], stats["n"].dtype)  # [*B, R, K]
-        xk = x.unsqueeze(-2)  # [*B, R|1, 1, D]
-        return {
-            "n": stats["n"] + onehot,
-            "sum_x": stats["sum_x"] + onehot.unsqueeze(-1) * xk,
-            "sum_xx": stats["sum_xx"]
-            + onehot[..., None, None] * (xk.unsqueeze(-1) * xk.unsqueeze(-2)),
-        }
+        return self._added(stats, x, slot, 1.0)
 
     def remove(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         """The downdate of :meth:`update`: ``n -= 1``, ``Σx -= x``, ``Σxxᵀ -= x xᵀ`` in slot
@@ -167,16 +201,20 @@ class GaussianPosition(Component):
         Student-t predictive are those without ``x``. A slot left with no point gets exactly
         the prior statistics (zeros), not the rounding residue of ``(s + x) − x``, so that empty
         slots stay identical across particles (:meth:`unique_slots` merges them)."""
-        onehot = one_hot_slots(slot, stats["n"].shape[-1], stats["n"].dtype)  # [*B, R, K]
-        xk = x.unsqueeze(-2)  # [*B, R|1, 1, D]
-        n = stats["n"] - onehot
-        sum_x = stats["sum_x"] - onehot.unsqueeze(-1) * xk
-        sum_xx = stats["sum_xx"] - onehot[..., None, None] * (xk.unsqueeze(-1) * xk.unsqueeze(-2))
-        empty = n == 0
+        out = self._added(stats, x, slot, -1.0)
+        empty = out["n"] == 0
+        out["sum_x"] = torch.where(empty.unsqueeze(-1), 0.0, out["sum_x"])
+        out["sum_xx"] = torch.where(empty[..., None, None], 0.0, out["sum_xx"])
+        return out
+
+    @staticmethod
+    def _added(stats: Stats, x: Tensor, slot: Tensor, sign: float) -> Stats:
+        """``(n, Σx, Σxxᵀ) += sign · (1, x, x xᵀ)`` in slot ``slot [*B, R]``, ``x [*B, R|1, D]``."""
+        scatter = x.unsqueeze(-1) * x.unsqueeze(-2)  # [*B, R|1, D, D]
         return {
-            "n": n,
-            "sum_x": torch.where(empty.unsqueeze(-1), torch.zeros_like(sum_x), sum_x),
-            "sum_xx": torch.where(empty[..., None, None], torch.zeros_like(sum_xx), sum_xx),
+            "n": add_to_slot(stats["n"], slot, sign),
+            "sum_x": add_to_slot(stats["sum_x"], slot, sign * x, event_dims=1),
+            "sum_xx": add_to_slot(stats["sum_xx"], slot, sign * scatter, event_dims=2),
         }
 
     def posterior_mean(self, stats: Stats) -> dict[str, Tensor]:

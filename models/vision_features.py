@@ -38,7 +38,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Attachment, Component, Stats, one_hot_slots
+from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot
 
 #: Elements of the largest gathered ``[*B, R, S, nnz]`` tensor before ``log_predictive`` chunks.
 CHUNK_ELEMENTS = 2**24
@@ -202,16 +202,14 @@ class VisionFeatures(Component):
     def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         """``t_l += f`` for the slot of each particle: ``x [*B, R|1, E]``, ``slot [*B, R]``."""
         counts = stats["counts"]
-        onehot = one_hot_slots(slot, counts.shape[-2], counts.dtype)  # [*B, R, S]
-        return {"counts": counts + onehot.unsqueeze(-1) * x.unsqueeze(-2)}
+        return {"counts": add_to_slot(counts, slot, x, event_dims=1)}
 
     def remove(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         """The downdate of :meth:`update`: ``t_l -= f`` for the slot of each particle
         (``x [*B, R|1, E]``, ``slot [*B, R]``); exact for integer features, to rounding for
         rescaled ones."""
         counts = stats["counts"]
-        onehot = one_hot_slots(slot, counts.shape[-2], counts.dtype)  # [*B, R, S]
-        return {"counts": counts - onehot.unsqueeze(-1) * x.unsqueeze(-2)}
+        return {"counts": add_to_slot(counts, slot, -x, event_dims=1)}
 
     def posterior_mean(self, stats: Stats) -> dict[str, Tensor]:
         """``theta [.., S, E]``: (t_le + α_e) / Σ_e' (t_le' + α_e')."""

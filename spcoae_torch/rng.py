@@ -11,7 +11,9 @@ weight exceeds ``u`` times the total, ``F[m] > u F[M-1]`` (the weights need not 
 :func:`categorical` and :func:`categorical_cdf` draw the uniforms for it, one tensor of shape
 ``[*B, num]`` per call, so each call consumes ``prod(B) · num`` uniforms of the generator in
 row-major order; the resampling schemes arrange their own uniforms (sorted, stratified,
-systematic) and pass them in.
+systematic) and pass them in. :func:`inverse_cdf_remainder` also returns where the uniform
+fell inside its category, so that one uniform draws a pair from a product of categoricals
+in two stages (the filter's concept, then its position distribution).
 """
 
 from __future__ import annotations
@@ -55,6 +57,21 @@ def inverse_cdf(cdf: Tensor, uniforms: Tensor) -> Tensor:
     scaled = (uniforms * cdf[..., -1:]).contiguous()
     index = torch.searchsorted(cdf.contiguous(), scaled, right=True)
     return index.clamp_(max=cdf.shape[-1] - 1)
+
+
+def inverse_cdf_remainder(cdf: Tensor, uniforms: Tensor) -> tuple[Tensor, Tensor]:
+    """:func:`inverse_cdf` of ``uniforms [*B, 1]`` (one per row) and what is left of each.
+
+    Returns ``(m [*B], v [*B, 1])``: the category ``m`` and the position ``v ∈ [0, 1)`` of
+    ``u F[M-1]`` inside ``m``'s bin, ``v = (u F[M-1] − F[m-1]) / (F[m] − F[m-1])``. Given ``m``,
+    ``v`` is uniform, so it can draw a second categorical inside category ``m``: the pair is
+    the draw of one uniform from the product categorical flattened in (first, second) order.
+    """
+    m = inverse_cdf(cdf, uniforms)  # [*B, 1]
+    upper = cdf.gather(-1, m)
+    lower = torch.where(m > 0, cdf.gather(-1, (m - 1).clamp_(min=0)), torch.zeros_like(upper))
+    v = (uniforms * cdf[..., -1:] - lower) / (upper - lower)
+    return m.squeeze(-1), v.clamp_(0.0, 1.0 - torch.finfo(v.dtype).eps)
 
 
 def categorical_cdf(cdf: Tensor, generator: torch.Generator, num: int | None = None) -> Tensor:

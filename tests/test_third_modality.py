@@ -15,7 +15,7 @@ from test_filter_exact import ONE_WORD, XS, H, bags_of, build
 
 from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.engine.model import SpatialConceptModel
-from spcoae_torch.models.base import Component, Stats, one_hot_slots
+from spcoae_torch.models.base import Component, Stats, add_to_slot
 from spcoae_torch.observation import Observation
 
 A, B = 0.7, 1.3
@@ -48,8 +48,10 @@ class DoorOpen(Component):
         return x * torch.log(p_one) + (1 - x) * torch.log1p(-p_one)
 
     def update(self, stats, x, slot):
-        onehot = one_hot_slots(slot, stats["n"].shape[-1], stats["n"].dtype)
-        return {"ones": stats["ones"] + onehot * x.unsqueeze(-1), "n": stats["n"] + onehot}
+        return {
+            "ones": add_to_slot(stats["ones"], slot, x),
+            "n": add_to_slot(stats["n"], slot, 1.0),
+        }
 
     def posterior_mean(self, stats):
         return {"p": (stats["ones"] + self.a) / (stats["n"] + self.a + self.b)}

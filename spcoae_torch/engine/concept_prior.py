@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from spcoae_torch.models.base import add_to_slot
+
 
 @dataclass(frozen=True)
 class ConceptPrior:
@@ -43,6 +45,28 @@ class ConceptPrior:
         )
         log_c = torch.log(t_l + self.alpha / self.L) - torch.log(t + self.alpha)[..., None]
         return log_i_given_c + log_c.unsqueeze(-1)
+
+    def log_concept_mass(self, n_ci: Tensor, position_weights: Tensor) -> Tensor:
+        """``log Σ_k p(C_n = l, i_n = k | counts) w_k`` per concept: ``n_ci [.., L, K]`` and
+        weights ``w [.., K] >= 0`` -> ``[.., L]``.
+
+        With :meth:`log_prob`'s terms, Σ_k (t_lk + γ/K) w_k / (t_l + γ) · (t_l + α/L) / (t + α):
+        one matrix-vector product per particle instead of the ``[.., L, K]`` table.
+        """
+        t_l = n_ci.sum(-1)
+        t = t_l.sum(-1, keepdim=True)
+        mass = torch.matmul(n_ci, position_weights.unsqueeze(-1)).squeeze(-1)
+        mass = mass + (self.gamma / self.K) * position_weights.sum(-1, keepdim=True)
+        ratio = mass * (t_l + self.alpha / self.L) / (t_l + self.gamma)
+        return ratio.log_() - (t + self.alpha).log_()
+
+    def position_mass(self, n_ci: Tensor, concept: Tensor, position_weights: Tensor) -> Tensor:
+        """``(t_lk + γ/K) w_k`` of concept ``l = concept [..]`` (long) for weights ``w [.., K]``:
+        ``[.., K]``, proportional to ``p(i_n = k | C_n = l, counts) w_k``."""
+        L, K = n_ci.shape[-2:]
+        index = concept[..., None, None].expand(*concept.shape, 1, K)
+        row = n_ci.expand(*concept.shape, L, K).gather(-2, index).squeeze(-2)
+        return (row + self.gamma / self.K) * position_weights
 
     def log_marginal(self, n_ci: Tensor) -> Tensor:
         """``log p(C_1:N, i_1:N)`` from the counts alone: ``n_ci [.., L, K]`` -> ``[..]``.
@@ -73,6 +97,12 @@ class ConceptPrior:
         what an observation adds to ``n_ci`` (and what its removal takes away)."""
         flat = torch.nn.functional.one_hot(concept * self.K + position, self.L * self.K)
         return flat.to(dtype).unflatten(-1, (self.L, self.K))
+
+    def add_cells(self, n_ci: Tensor, concept: Tensor, position: Tensor, sign: float) -> Tensor:
+        """``n_ci [.., L, K] + sign ·`` :meth:`cells` ``(concept, position)`` (``[*B, R]`` long):
+        ``[*B, R, L, K]``, by one scatter into a copy (the same floats)."""
+        flat = add_to_slot(n_ci.flatten(-2), concept * self.K + position, sign)
+        return flat.unflatten(-1, (self.L, self.K))
 
     def posterior_mean(self, n_ci: Tensor) -> dict[str, Tensor]:
         """``pi [.., L]`` and ``phi [.., L, K]``, the means of their Dirichlet posteriors."""

@@ -36,7 +36,6 @@ from spcoae_torch.engine.rejuvenation import (
 )
 from spcoae_torch.engine.resampling import get_resampler
 from spcoae_torch.models.base import Component
-from spcoae_torch.rng import categorical
 
 
 @dataclass(frozen=True)
@@ -62,11 +61,9 @@ def propagate(
     weights ``log Σ_{l,k} q̃(l, k)``: ``[R]``.
     """
     batched = {name: x.unsqueeze(0) for name, x in encoded.items()}  # [1, *event]: all particles
-    log_terms = model.log_joint(state.n_ci, state.stats, batched)  # [R, L, K]
-    flat = log_terms.flatten(-2)
-    log_increment = torch.logsumexp(flat, dim=-1)
-    choice = categorical(flat, generator)
-    concept, position = choice // model.K, choice % model.K
+    concept, position, log_increment = model.sample_assignment(
+        state.n_ci, state.stats, batched, generator
+    )
     n_ci, stats = model.assign(state.n_ci, state.stats, batched, concept, position)
     prior_weights = torch.log_softmax(state.log_weights, dim=0)
     genealogy, history = state.recorded(concept, position)

@@ -18,6 +18,7 @@ from torch import Tensor
 from spcoae_torch.engine.concept_prior import ConceptPrior
 from spcoae_torch.engine.particles import ParticleState
 from spcoae_torch.models.base import Component, Stats
+from spcoae_torch.rng import inverse_cdf, inverse_cdf_remainder, shifted_exp
 
 Encoded = dict[str, Tensor]
 
@@ -107,6 +108,56 @@ class SpatialConceptModel:
             total = total + (lp.unsqueeze(-1) if c.attach == "C" else lp.unsqueeze(-2))
         return total
 
+    def sample_assignment(
+        self, n_ci: Tensor, stats: Mapping[str, Stats], encoded: Encoded, generator: torch.Generator
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """Draw ``(C_n, i_n) ~ q_n(l, k) ∝ q̃(l, k)`` (Eq. qn) and return it with the log of
+        the normaliser ``log Σ_{l,k} q̃(l, k)`` (Eq. weight_sum_ci): three ``[*B, R]`` tensors.
+
+        Without the ``[*B, R, L, K]`` table of :meth:`log_joint`: with ``u_l`` (``v_k``) the
+        summed log predictives of the components on ``C`` (on ``i``),
+
+            Σ_k q̃(l, k) = e^{u_l} Σ_k p(C_n = l, i_n = k | counts) e^{v_k}
+
+        (:meth:`ConceptPrior.log_concept_mass`). One uniform per particle (the same
+        ``[*B, R, 1]`` draw as :func:`~spcoae_torch.rng.categorical` of the flattened table)
+        picks the concept by the inverse CDF over ``l`` and, with what is left of it inside
+        that concept (:func:`~spcoae_torch.rng.inverse_cdf_remainder`), the position by the
+        inverse CDF over ``k`` of ``p(i_n = k | l, counts) e^{v_k}``: the (l, k) of the inverse
+        CDF of the table in (l, k) order, up to rounding at the bin edges.
+        """
+        on_concept: Tensor | float = 0.0
+        on_position: Tensor | float = 0.0
+        for c in self.components:
+            if c.name in encoded:
+                lp = c.log_predictive(stats[c.name], encoded[c.name])
+                if c.attach == "C":
+                    on_concept = on_concept + lp
+                else:
+                    on_position = on_position + lp
+        shape = torch.broadcast_shapes(
+            n_ci.shape[:-2],
+            *(t.shape[:-1] for t in (on_concept, on_position) if isinstance(t, Tensor)),
+        )  # [*B, R]
+        if isinstance(on_position, Tensor):
+            peak = on_position.amax(-1, keepdim=True)
+            peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
+            weights = (on_position - peak).exp_()  # e^{v_k − v*}: [*B, R, K]
+        else:
+            peak = torch.zeros((), dtype=n_ci.dtype, device=n_ci.device)
+            weights = torch.ones(self.K, dtype=n_ci.dtype, device=n_ci.device).expand(
+                *shape, self.K
+            )
+        log_rows = self.prior.log_concept_mass(n_ci, weights) + on_concept + peak  # [*B, R, L]
+        log_increment = torch.logsumexp(log_rows, -1)
+        uniforms = torch.rand(
+            (*shape, 1), generator=generator, device=n_ci.device, dtype=n_ci.dtype
+        )
+        concept, rest = inverse_cdf_remainder(shifted_exp(log_rows).cumsum_(-1), uniforms)
+        within = self.prior.position_mass(n_ci, concept, weights)  # [*B, R, K]
+        position = inverse_cdf(within.cumsum_(-1), rest).squeeze(-1)
+        return concept, position, log_increment
+
     def map_assignment(
         self, n_ci: Tensor, stats: Mapping[str, Stats], encoded: Encoded
     ) -> tuple[Tensor, Tensor]:
@@ -151,7 +202,7 @@ class SpatialConceptModel:
         position: Tensor,
     ) -> tuple[Tensor, dict[str, Stats]]:
         """Add an observation to concept ``concept [*B, R]`` and position ``position [*B, R]``."""
-        n_ci = n_ci + self.prior.cells(concept, position, n_ci.dtype)
+        n_ci = self.prior.add_cells(n_ci, concept, position, 1.0)
         return n_ci, self._per_component("update", stats, encoded, concept, position)
 
     def remove(
@@ -166,7 +217,7 @@ class SpatialConceptModel:
         R]`` and position ``position [*B, R]`` (``t_lk -= 1`` and every observed component's
         :meth:`~spcoae_torch.models.base.Component.remove`). Afterwards :meth:`log_joint` of
         that observation is the filter's q̃ of Eq. (qn) with the observation left out."""
-        n_ci = n_ci - self.prior.cells(concept, position, n_ci.dtype)
+        n_ci = self.prior.add_cells(n_ci, concept, position, -1.0)
         return n_ci, self._per_component("remove", stats, encoded, concept, position)
 
     def _per_component(

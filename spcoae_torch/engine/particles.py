@@ -38,7 +38,7 @@ class Genealogy:
         """The genealogy after the last step's particles were resampled to ``ancestors``."""
         if not self.concepts:
             return self
-        last = self.ancestors[-1][ancestors]
+        last = self.ancestors[-1].index_select(0, ancestors)
         return Genealogy(self.concepts, self.positions, self.ancestors[:-1] + (last,))
 
     def trace(self) -> tuple[Tensor, Tensor]:
@@ -107,7 +107,9 @@ class History:
 
     def select(self, ancestors: Tensor) -> History:
         """The histories of particles ``ancestors [R]`` (resampling)."""
-        return History(self.concepts[ancestors], self.positions[ancestors])
+        return History(
+            self.concepts.index_select(0, ancestors), self.positions.index_select(0, ancestors)
+        )
 
 
 @dataclass(frozen=True)
@@ -168,11 +170,12 @@ class ParticleState:
         return self._trace[1]
 
     def select(self, ancestors: Tensor) -> ParticleState:
-        """Resampling: the state of particles ``ancestors [R]`` with uniform weights."""
+        """Resampling: the state of particles ``ancestors [R]`` with uniform weights
+        (``index_select``: the rows of advanced indexing, 1.5-2x faster)."""
         return ParticleState(
-            n_ci=self.n_ci[ancestors],
+            n_ci=self.n_ci.index_select(0, ancestors),
             stats={
-                name: {key: t[ancestors] for key, t in stats.items()}
+                name: {key: t.index_select(0, ancestors) for key, t in stats.items()}
                 for name, stats in self.stats.items()
             },
             log_weights=torch.zeros_like(self.log_weights),

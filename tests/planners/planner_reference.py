@@ -22,7 +22,7 @@ from spcoae_torch.engine.concept_prior import ConceptPrior
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import Genealogy, ParticleState
 from spcoae_torch.models.bag_of_words import BagOfWords
-from spcoae_torch.models.base import Component, Stats, one_hot_slots
+from spcoae_torch.models.base import Component, Stats, add_to_slot
 from spcoae_torch.models.gaussian_position import GaussianPosition
 
 DTYPE = torch.float64
@@ -97,8 +97,10 @@ class Flag(Component):
         return x * p.log() + (1 - x) * (1 - p).log()
 
     def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
-        onehot = one_hot_slots(slot, stats["n"].shape[-1], stats["n"].dtype)
-        return {"ones": stats["ones"] + onehot * x.unsqueeze(-1), "n": stats["n"] + onehot}
+        return {
+            "ones": add_to_slot(stats["ones"], slot, x),
+            "n": add_to_slot(stats["n"], slot, 1.0),
+        }
 
     def posterior_mean(self, stats: Stats) -> dict[str, Tensor]:
         return {"p": self._p_one(stats)}
