@@ -178,14 +178,25 @@ class Planner(ABC):
         return f"{type(self).__name__}()"
 
 
+#: Utilities closer than this to the best (times ``max(1, |best|)``) tie in :func:`select`:
+#: 1e-9, far below any information or travel difference (η = 0.005 per cell, IG differences
+#: of 1e-3 nats and more) and far above float64 rounding of the IG (about 1e-16).
+TIE_TOLERANCE = 1e-9
+
+
 def select(
     utilities: Tensor, allowed: Tensor | None = None, *, generator: torch.Generator | None = None
 ) -> int:
     """``argmax`` of ``utilities [A]`` over ``allowed [A]`` (bool; ``None``: all allowed).
 
-    Ties go to the first index, or to a uniformly drawn one of them when a ``generator`` is
-    given. Raises ``ValueError`` when no candidate is allowed, when an allowed utility is NaN,
-    or when every allowed utility is ``-inf`` (e.g. every allowed candidate is unreachable).
+    Utilities within :data:`TIE_TOLERANCE` (relative to the best, at least absolute) of the
+    best are ties: they differ by rounding, not by information (after the first observation
+    every particle predicts every candidate alike and the IG is 0 to about 1e-16 everywhere;
+    without the tolerance the choice would follow the rounding of the arithmetic, and change
+    with it). Ties go to the first index, or to a uniformly drawn one of them when a
+    ``generator`` is given. Raises ``ValueError`` when no candidate is allowed, when an
+    allowed utility is NaN, or when every allowed utility is ``-inf`` (e.g. every allowed
+    candidate is unreachable).
     """
     utilities = torch.as_tensor(utilities)
     if utilities.dim() != 1 or utilities.shape[0] == 0:
@@ -206,7 +217,7 @@ def select(
     best = masked.max()
     if best == -torch.inf:
         raise ValueError("every allowed candidate has utility -inf (unreachable?)")
-    ties = torch.nonzero(masked == best).flatten()
+    ties = torch.nonzero(masked >= best - TIE_TOLERANCE * max(1.0, abs(float(best)))).flatten()
     if generator is None or ties.numel() == 1:
         return int(ties[0])
     pick = torch.randint(ties.numel(), (1,), generator=generator, device=generator.device)

@@ -48,6 +48,21 @@ def test_select_is_the_argmax_over_allowed():
     assert picks == {1, 3}  # ties broken at random when a generator is given
 
 
+def test_utilities_equal_to_rounding_tie():
+    # The IG after one observation: 0 everywhere to rounding; which candidate is "largest"
+    # must not follow the rounding (a change of arithmetic would change the path).
+    rounding = torch.tensor([3e-17, -2e-17, 9e-17, 0.0], dtype=torch.float64)
+    assert select(rounding) == 0
+    assert select(rounding.flip(0)) == 0
+    assert select(rounding, torch.tensor([False, True, True, True])) == 1
+    scaled = 40.0 + rounding * 40.0  # relative to the best
+    assert select(scaled) == 0
+    # A real difference is no tie, however small against the utilities' spread: 1e-6 nats.
+    assert select(torch.tensor([0.0, 1e-6, -5.0], dtype=torch.float64)) == 1
+    assert select(torch.tensor([0.0, 2e-9, -5.0], dtype=torch.float64)) == 1
+    assert select(torch.tensor([0.0, 5e-10, -5.0], dtype=torch.float64)) == 0
+
+
 def test_select_refuses_nothing_allowed_nan_and_unreachable():
     u = torch.tensor([0.1, 0.2])
     with pytest.raises(ValueError, match="no candidate is allowed"):

@@ -52,10 +52,11 @@ def test_with_revisits_ig_cost_leaves_its_first_candidate(flat):
     teacher = flat.teacher()
     steps = robot.run(teacher, steps=12)
     visited = [s.decision.index for s in steps]
-    # Which candidates it visits is decided by IGs equal to rounding (all particles agree after
-    # the first observation) and by the cost; with seeds 0-3 it visits 3 to 10 candidates in 12
-    # steps (measured), never only its first one, which it did before stays were priced.
-    assert len(set(visited)) >= 3, visited
+    # It leaves its first candidate, which it never did before stays were priced. Here every
+    # IG is 0 to rounding (all particles agree after the first observation; the same word is
+    # heard again), rounding ties (planners.base.TIE_TOLERANCE), and the utility is the travel
+    # cost alone: the robot goes back and forth between the two nearest candidates (1, 0, ...).
+    assert visited[0] != visited[1] and len(set(visited)) >= 2, visited
     # The travel recorded is the true A* length (a stay would add 0 cells, not the price).
     assert robot.state.travel_cells == pytest.approx(sum(s.decision.travel_cells for s in steps))
     assert all(s.decision.travel_cells == flat.travel_costs(p)[s.decision.index]
