@@ -6,8 +6,9 @@
 Each row: the median over ``--repeats`` updates of the time of one update (sampling,
 weighting and multinomial resampling of all particles), on the CPU and, when present, CUDA;
 ``--dtype`` adds a row per precision (default: float64 on the CPU, float32 on CUDA).
-``--compile`` adds rows with the model's ``log_joint`` (Eq. qn, most of an update) through
-``torch.compile``, its compile time apart; where no compiler works the row says so.
+``--compile`` adds rows with the model's ``sample_assignment`` (Eq. qn and the draw of
+(C_n, i_n), about half of an update) through ``torch.compile``, its compile time apart; where
+no compiler works the row says so.
 """
 
 from __future__ import annotations
@@ -39,24 +40,26 @@ def main() -> None:
 
 
 def row(args, device: torch.device, dtype: torch.dtype, R: int, compiled: bool) -> dict:
-    """One timed row; ``compiled``: ``log_joint`` through ``torch.compile`` (compiled and
-    checked against the eager result before the timing)."""
+    """One timed row; ``compiled``: ``sample_assignment`` through ``torch.compile`` (compiled
+    and checked against the eager draw from the same seed before the timing)."""
     pf = learned_filter(args.observations, R, device, dtype)
     obs = Observation(position=[0.5, -0.5], words=[WORDS[3]])
     status = "no"
     if compiled:
-        eager = pf.model.log_joint
+        eager = pf.model.sample_assignment
         start = time.perf_counter()
         try:
-            pf.model.log_joint = torch.compile(eager, dynamic=False)
+            pf.model.sample_assignment = torch.compile(eager, dynamic=False)
             state, encoded = pf.state, {k: v[None] for k, v in pf.encode(obs).items()}
-            same = torch.allclose(
-                pf.model.log_joint(state.n_ci, state.stats, encoded),
-                eager(state.n_ci, state.stats, encoded),
-            )
+            drawn = [
+                draw(state.n_ci, state.stats, encoded, torch.Generator(device).manual_seed(0))
+                for draw in (pf.model.sample_assignment, eager)
+            ]
+            same = all(torch.equal(a, b) for a, b in zip(*(d[:2] for d in drawn), strict=True))
+            same = same and torch.allclose(drawn[0][2], drawn[1][2])
             status = f"yes ({time.perf_counter() - start:.0f} s to compile, same: {same})"
         except Exception as error:  # noqa: BLE001 - no compiler here: say so, time eager
-            pf.model.log_joint = eager
+            pf.model.sample_assignment = eager
             status = f"unavailable ({type(error).__name__}), eager"
     seconds = median_seconds(lambda: pf.update(obs), repeats=args.repeats, device=device)
     return {
