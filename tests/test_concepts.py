@@ -62,11 +62,11 @@ def test_where_finds_the_places_and_what_names_them(run, env):
     ``where`` used a concept of two places.
 
     Measured at R = 300, seed 0: ``where`` 7 of 10, ``what`` 7 of 10. The learned map puts
-    bathroom and entrance in one concept (bathroom 0.56, entrance 0.42) and toilet and
-    bedroom_A in another (0.59, 0.39), which shares one position distribution with
-    bedroom_B's concept: ``where`` takes entrance to the bathroom and toilet and bedroom_A to
-    bedroom_B. (Before the update's arithmetic changed to rounding, issue 17, the same
-    settings took another path and found 8 of 10: the count moves with the trajectory.)
+    entrance and bedroom_A in one concept (entrance 0.73, bedroom_A 0.25) that shares one
+    position distribution with the bathroom's concept, and toilet and bedroom_C in another
+    (0.59, 0.39): ``where`` takes entrance and bedroom_A to the bathroom and bedroom_C to the
+    toilet. (Before issue 17's rewrite of the update and the tie rule of ``select``, the same
+    settings took other paths and found 8 of 10: the count moves with the trajectory.)
     """
     cmap = ConceptMap.load(run / "concepts.yaml")
     grid = cmap.occupancy()
