@@ -95,17 +95,28 @@ class SpatialConceptModel:
         }
 
     # -- the terms of Eq. (qn) -----------------------------------------------------------------
-    def log_joint(self, n_ci: Tensor, stats: Mapping[str, Stats], encoded: Encoded) -> Tensor:
-        """``log q̃(l, k)`` of Eq. (qn): encoded values ``[*B, R|1, *event]`` -> ``[*B, R, L, K]``.
-
-        A modality missing from ``encoded`` is unobserved and contributes nothing.
-        """
-        total = self.prior.log_prob(n_ci)
+    def side_log_predictives(
+        self, stats: Mapping[str, Stats], encoded: Encoded
+    ) -> tuple[Tensor | None, Tensor | None]:
+        """The log predictives of the observed components summed per side: ``(on_C [*B, R, L],
+        on_i [*B, R, K])``, ``None`` for a side with no observed component (a modality missing
+        from ``encoded`` is unobserved and contributes nothing)."""
+        sums: dict[str, Tensor] = {}
         for c in self.components:
-            if c.name not in encoded:
-                continue
-            lp = c.log_predictive(stats[c.name], encoded[c.name])
-            total = total + (lp.unsqueeze(-1) if c.attach == "C" else lp.unsqueeze(-2))
+            if c.name in encoded:
+                lp = c.log_predictive(stats[c.name], encoded[c.name])
+                sums[c.attach] = lp if c.attach not in sums else sums[c.attach] + lp
+        return sums.get("C"), sums.get("i")
+
+    def log_joint(self, n_ci: Tensor, stats: Mapping[str, Stats], encoded: Encoded) -> Tensor:
+        """``log q̃(l, k)`` of Eq. (qn): encoded values ``[*B, R|1, *event]`` -> ``[*B, R, L, K]``:
+        the prior plus :meth:`side_log_predictives` (on ``i``, then on ``C``)."""
+        on_c, on_i = self.side_log_predictives(stats, encoded)
+        total = self.prior.log_prob(n_ci)
+        if on_i is not None:
+            total = total + on_i.unsqueeze(-2)
+        if on_c is not None:
+            total = total + on_c.unsqueeze(-1)
         return total
 
     def sample_assignment(
@@ -126,20 +137,11 @@ class SpatialConceptModel:
         inverse CDF over ``k`` of ``p(i_n = k | l, counts) e^{v_k}``: the (l, k) of the inverse
         CDF of the table in (l, k) order, up to rounding at the bin edges.
         """
-        on_concept: Tensor | float = 0.0
-        on_position: Tensor | float = 0.0
-        for c in self.components:
-            if c.name in encoded:
-                lp = c.log_predictive(stats[c.name], encoded[c.name])
-                if c.attach == "C":
-                    on_concept = on_concept + lp
-                else:
-                    on_position = on_position + lp
+        on_concept, on_position = self.side_log_predictives(stats, encoded)
         shape = torch.broadcast_shapes(
-            n_ci.shape[:-2],
-            *(t.shape[:-1] for t in (on_concept, on_position) if isinstance(t, Tensor)),
+            n_ci.shape[:-2], *(t.shape[:-1] for t in (on_concept, on_position) if t is not None)
         )  # [*B, R]
-        if isinstance(on_position, Tensor):
+        if on_position is not None:
             peak = on_position.amax(-1, keepdim=True)
             peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
             weights = (on_position - peak).exp_()  # e^{v_k − v*}: [*B, R, K]
@@ -148,7 +150,10 @@ class SpatialConceptModel:
             weights = torch.ones(self.K, dtype=n_ci.dtype, device=n_ci.device).expand(
                 *shape, self.K
             )
-        log_rows = self.prior.log_concept_mass(n_ci, weights) + on_concept + peak  # [*B, R, L]
+        log_rows = self.prior.log_concept_mass(n_ci, weights)  # [*B, R, L]
+        if on_concept is not None:
+            log_rows = log_rows + on_concept
+        log_rows = log_rows + peak
         log_increment = torch.logsumexp(log_rows, -1)
         uniforms = torch.rand(
             (*shape, 1), generator=generator, device=n_ci.device, dtype=n_ci.dtype
@@ -170,17 +175,15 @@ class SpatialConceptModel:
         ``[*B, R, L, K]``; 1.2x faster at A = 52, R = 1000 (one thread; the full tensor leaves the
         cache).
         """
-        terms = [
-            (c.attach, c.log_predictive(stats[c.name], encoded[c.name]))
-            for c in self.components
-            if c.name in encoded
-        ]
+        on_c, on_i = self.side_log_predictives(stats, encoded)
         prior = self.prior.log_prob(n_ci)  # [R, L, K]
 
         def row(concept: int) -> Tensor:  # log q̃(concept, ·): [*B, R, K]
             total = prior[..., concept, :]
-            for attach, lp in terms:  # lp: [*B, R, L] on C, [*B, R, K] on i
-                total = total + (lp[..., concept, None] if attach == "C" else lp)
+            if on_i is not None:
+                total = total + on_i
+            if on_c is not None:
+                total = total + on_c[..., concept, None]
             return total
 
         best_value, best_position = row(0).max(-1)  # the first maximum over k

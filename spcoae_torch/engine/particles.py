@@ -171,7 +171,7 @@ class ParticleState:
 
     def select(self, ancestors: Tensor) -> ParticleState:
         """Resampling: the state of particles ``ancestors [R]`` with uniform weights
-        (``index_select``: the rows of advanced indexing, 1.5-2x faster)."""
+        (``index_select``: the rows of advanced indexing, 1.4-1.9x faster at R = 1000)."""
         return ParticleState(
             n_ci=self.n_ci.index_select(0, ancestors),
             stats={
