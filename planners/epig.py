@@ -92,9 +92,7 @@ from dataclasses import dataclass, fields
 import torch
 from torch import Tensor
 
-from spcoae_torch.engine.model import SpatialConceptModel
-from spcoae_torch.engine.particles import ParticleState
-from spcoae_torch.models.base import Component, Stats, unique_rows
+from spcoae_torch.models.base import Component, Stats
 from spcoae_torch.planners.base import (
     MAX_ELEMENTS,
     Planner,
@@ -102,6 +100,7 @@ from spcoae_torch.planners.base import (
     ScoringInputs,
     check_num_pseudo,
 )
+from spcoae_torch.planners.distinct import distinct_particles
 from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import PseudoObservationTables, softmax
 from spcoae_torch.planners.travel_cost import WithTravelCost, check_eta
@@ -111,45 +110,6 @@ MODES: tuple[str, ...] = ("auto", "exact", "sample")
 TARGETS: tuple[str, ...] = ("unvisited", "all")
 #: ``epig-cost``'s default η per cell (docs/planners.md, "EPIG's η").
 EPIG_ETA = 0.0001
-
-
-def distinct_particles(
-    model: SpatialConceptModel, state: ParticleState, weights: Tensor
-) -> tuple[ParticleState, Tensor]:
-    """The ``D`` distinct particles up to relabelling, and their summed weights ``[D]``.
-
-    Two particles are the same when one is the other with its concepts and its position
-    distributions relabelled: their counts ``t_lk`` and their components' distinct slots
-    (``Component.unique_slots``) agree once the rows (concepts) and the columns (position
-    distributions) of each are sorted by their slots' ids and counts. The weak-limit priors
-    over ``(C, i)`` are symmetric in the labels and a component's empty slots are all alike,
-    so such particles predict the same words at every position, which is all EPIG reads (the
-    words are label-free). Slots that tie in the sort keep their order (two used slots with
-    equal statistics and counts): such particles may stay apart, which is exact too.
-    """
-    n = state.n_ci
-    ids = {c.name: c.unique_slots(state.stats[c.name])[1] for c in model.components}
-    rows = _label_order([ids[c.name] for c in model.components if c.attach == "C"], n.sum(-1))
-    cols = _label_order([ids[c.name] for c in model.components if c.attach == "i"], n.sum(-2))
-    L, K = n.shape[1:]
-    canonical = n.gather(1, rows[:, :, None].expand(-1, -1, K))
-    canonical = canonical.gather(2, cols[:, None, :].expand(-1, L, -1))
-    keys = [canonical.flatten(1)]
-    for c in model.components:
-        order = rows if c.attach == "C" else cols
-        keys.append(ids[c.name].gather(1, order).to(n.dtype))
-    inverse, first = unique_rows(torch.cat(keys, 1))
-    summed = torch.zeros(first.shape[0], device=weights.device, dtype=weights.dtype)
-    return state.select(first), summed.index_add_(0, inverse, weights)
-
-
-def _label_order(ids: list[Tensor], counts: Tensor) -> Tensor:
-    """``[R, S]``: each particle's slots sorted by their components' distinct-slot ids, then by
-    their counts (stable: ties keep their order)."""
-    order = torch.arange(counts.shape[1], device=counts.device).expand_as(counts)
-    for key in reversed([*ids, counts]):  # the first key sorted last: it decides
-        order = order.gather(1, torch.argsort(key.gather(1, order), dim=1, stable=True))
-    return order
 
 
 def _flat_batch(stats: Stats, batch: int) -> Stats:
@@ -348,7 +308,8 @@ class EPIGProblem:
     ) -> None:
         self.inputs, self.targets, self.planner = inputs, targets, planner
         model = inputs.model
-        self.state, self.weights = distinct_particles(model, inputs.state, inputs.weights)
+        distinct = distinct_particles(model, inputs.state, inputs.weights)
+        self.state, self.weights = distinct.state, distinct.weights
         tables = PseudoObservationTables(model, self.state, list(inputs.candidates))
         self.tables, self.units = tables, tables.units
         if not tables.sampled:

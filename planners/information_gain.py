@@ -51,13 +51,20 @@ exactly, and common pseudo-observations for every candidate (their comparison is
 It draws ``U J`` pseudo-observations instead of ``A R J``: the path for costly modalities
 without a finite support (1000-class pseudo-images, see docs/planners.md).
 
+Distinct particles: every term is computed once per distinct particle (copies and
+relabellings with equal weights, :mod:`spcoae_torch.planners.distinct`; ``D <= R``, 33 of 1000
+in the benchmark's Experiment I state) with the summed weight, and a group of ``n_d`` particles
+draws ``n_d J`` pseudo-observations, Algorithm 2's law: the support sampler as the counts of
+those draws over the support (``V − 1`` binomials per candidate and distinct particle), the
+component sampler ``J`` per original particle.
+
 Cost (sample mode, through ``Component.sample``): ``A R J`` pseudo-observations, each evaluated
 against the ``U`` distinct slot tables of the sampled modalities (``U <= R M``, ``M = L`` for
 words, see :mod:`spcoae_torch.planners.tables`): ``O(A R J (U + M + E))`` with ``E`` the
-elements of one pseudo-observation (``G`` for a bag of words) plus ``O(A R L K)`` for the
-mixture weights. Exact or support-drawn: ``O(A R V M)`` with ``V`` the support size. Pooled: ``U J``
-pseudo-observations against ``U`` units once (a ``[J, U, U]`` table, not chunked), then
-``O(A (R M J M + U J U))``. Memory: chunks over candidates and particles keep every
+elements of one pseudo-observation (``G`` for a bag of words) plus ``O(A D L K)`` for the
+mixture weights. Exact or support-drawn: ``O(A D V M)`` with ``V`` the support size. Pooled:
+``U J`` pseudo-observations against ``U`` units once (a ``[J, U, U]`` table, not chunked), then
+``O(A (D M J M + U J U))``. Memory: chunks over candidates and particles keep every
 intermediate under ``max_elements`` elements (or one candidate's
 ``[R, L, K]`` if larger); a component's ``log_predictive`` may allocate more internally (the
 Pólya word predictive allocates ``[N, U, G]``).
@@ -67,7 +74,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import ClassVar, Literal
 
 import torch
@@ -80,9 +87,10 @@ from spcoae_torch.planners.base import (
     ScoringInputs,
     check_num_pseudo,
 )
+from spcoae_torch.planners.distinct import distinct_particles
 from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import PseudoObservationTables, log_einsum, softmax
-from spcoae_torch.rng import categorical
+from spcoae_torch.rng import multinomial_counts
 
 Form = Literal["paper", "conditional", "bayes"]
 Mode = Literal["sample", "exact"]
@@ -116,13 +124,19 @@ class CandidateTerms:
 class IGProblem:
     """One decision of :class:`InformationGain` as its :class:`Sampler` sees it.
 
+    The particles are the ``D`` distinct ones (:mod:`spcoae_torch.planners.distinct`: copies
+    and relabellings with equal weights merged, weights summed); a sampler that draws ``J``
+    pseudo-observations per particle draws ``copies · J`` for each.
+
     Attributes:
-        inputs: the validated inputs.
-        tables: the per-decision tables of the sampled modalities.
+        inputs: the validated inputs, with the merged state and summed weights ``[D]``.
+        tables: the per-decision tables of the sampled modalities (of the merged state).
         form: the IG form.
         num_pseudo: ``J``.
         max_support: the largest joint support enumerated.
         max_elements: bound on the elements of each intermediate tensor.
+        copies: ``[D]`` long, the particles each merged one stands for.
+        draw_rows: ``[R]`` long, the merged particle of each original one (grouped).
     """
 
     inputs: ScoringInputs
@@ -131,6 +145,23 @@ class IGProblem:
     num_pseudo: int
     max_support: int
     max_elements: int
+    copies: Tensor
+    draw_rows: Tensor
+
+    @classmethod
+    def build(
+        cls, inputs: ScoringInputs, form: str, num_pseudo: int, max_support: int, max_elements: int
+    ) -> IGProblem:
+        """The problem of ``inputs`` with its particles merged (equal weights only)."""
+        distinct = distinct_particles(
+            inputs.model, inputs.state, inputs.weights, equal_weights=True
+        )
+        merged = replace(inputs, state=distinct.state, weights=distinct.weights)
+        tables = PseudoObservationTables(inputs.model, distinct.state, list(inputs.candidates))
+        return cls(
+            merged, tables, form, num_pseudo, max_support, max_elements,
+            distinct.copies, distinct.draw_rows(),
+        )  # fmt: skip
 
     def support(self) -> tuple[dict[str, Tensor], int] | None:
         """The sampled modalities' joint finite support (``[V, *event]`` each, ``V``), if any."""
@@ -151,13 +182,15 @@ class IGProblem:
     def generator(self) -> torch.Generator:
         return self.inputs.require_generator("sampling IG")
 
-    def chunk_sizes(self, width: int, block: int, r_width: int) -> tuple[int, int]:
+    def chunk_sizes(
+        self, width: int, block: int, r_width: int, rows: int | None = None
+    ) -> tuple[int, int]:
         """``(a_chunk, r_block)``: candidates per chunk and particles per block such that
-        ``[A_c, R, width]`` and ``[A_c, R_b, r_width]`` fit ``max_elements`` (and
-        ``[R_b, block]``), at least 1 each."""
-        budget, R = self.max_elements, self.tables.R
-        a_chunk = max(1, min(self.inputs.num_candidates, budget // (R * width)))
-        r_block = max(1, min(R, budget // block, budget // (a_chunk * r_width)))
+        ``[A_c, D, width]`` and ``[A_c, R_b, r_width]`` fit ``max_elements`` (and
+        ``[R_b, block]``), at least 1 each; blocks of ``rows`` (default ``D``) rows."""
+        budget, D = self.max_elements, self.tables.R
+        a_chunk = max(1, min(self.inputs.num_candidates, budget // (D * width)))
+        r_block = max(1, min(rows or D, budget // block, budget // (a_chunk * r_width)))
         return a_chunk, r_block
 
     def over_chunks(self, a_chunk: int, per_chunk: Callable[[CandidateTerms], Tensor]) -> Tensor:
@@ -230,7 +263,8 @@ class _OverSupport(Sampler):
                 else:
                     log_p = num - t.log_px[:, r0:r1, None]  # log p(v | x_a, Z^r)
                 ratio = num - den.unsqueeze(1)
-                per = self.expectation(log_p, ratio, J, generator)  # [A_c, R_b]
+                copies = problem.copies[r0:r1].expand(A_c, -1)
+                per = self.expectation(log_p, ratio, J * copies, generator)  # [A_c, R_b]
                 total = total + (per * t.outer[:, r0:r1]).sum(-1)
             return total
 
@@ -238,9 +272,10 @@ class _OverSupport(Sampler):
 
     @abstractmethod
     def expectation(
-        self, log_p: Tensor, ratio: Tensor, J: int, generator: torch.Generator | None
+        self, log_p: Tensor, ratio: Tensor, draws: Tensor, generator: torch.Generator | None
     ) -> Tensor:
-        """``E_{v ~ p} ratio`` per row: ``log_p``, ``ratio [*B, V]`` -> ``[*B]``."""
+        """``E_{v ~ p} ratio`` per row: ``log_p``, ``ratio [*B, V]``, ``draws [*B]`` (the
+        pseudo-observations a sampled estimate averages: ``J`` per particle merged) -> ``[*B]``."""
 
 
 class ExactSum(_OverSupport):
@@ -253,16 +288,22 @@ class ExactSum(_OverSupport):
         return self.over_support(problem, problem.require_support("exact"), None)
 
     def expectation(
-        self, log_p: Tensor, ratio: Tensor, J: int, generator: torch.Generator | None
+        self, log_p: Tensor, ratio: Tensor, draws: Tensor, generator: torch.Generator | None
     ) -> Tensor:
         p = log_p.exp()
         return torch.where(p > 0, p * ratio, torch.zeros_like(p)).sum(-1)
 
 
 class SupportSampler(_OverSupport):
-    """``sampler="support"``: ``J`` indices into the finite support drawn from the exact
-    ``p(v | x_a, Z^r)`` (the law of ``Component.sample``, far cheaper); ``ValueError`` without
-    a finite support."""
+    """``sampler="support"``: ``J`` indices into the finite support per particle drawn from
+    the exact ``p(v | x_a, Z^r)`` (the law of ``Component.sample``, far cheaper);
+    ``ValueError`` without a finite support.
+
+    The estimate is the mean of ``ratio`` over the draws, so only how many of a merged
+    particle's ``copies · J`` draws fall on each value matters: those counts are drawn
+    (:func:`~spcoae_torch.rng.multinomial_counts`, the law of the counts of independent
+    draws), ``V − 1`` binomials per (candidate, distinct particle) instead of ``R J``
+    uniforms per candidate."""
 
     name = "support"
 
@@ -271,16 +312,20 @@ class SupportSampler(_OverSupport):
         return self.over_support(problem, support, problem.generator())
 
     def expectation(
-        self, log_p: Tensor, ratio: Tensor, J: int, generator: torch.Generator | None
+        self, log_p: Tensor, ratio: Tensor, draws: Tensor, generator: torch.Generator | None
     ) -> Tensor:
         assert generator is not None
-        drawn = categorical(log_p, generator, J)  # [*B, J]
-        return ratio.gather(-1, drawn).mean(-1)
+        totals = draws.to(log_p.dtype)
+        counts = multinomial_counts(log_p.exp(), totals, generator)  # [*B, V]
+        hits = torch.where(counts > 0, counts * ratio, torch.zeros_like(ratio))
+        return hits.sum(-1) / totals
 
 
 class ComponentSampler(Sampler):
     """``sampler="component"``: ``J`` pseudo-observations per particle and candidate through
-    ``Component.sample`` (the generic path: multi-word bags, modalities without a support)."""
+    ``Component.sample`` (the generic path: multi-word bags, modalities without a support);
+    each of the ``R`` original particles draws its own ``J`` from its merged particle, with
+    the merged weight shared out equally."""
 
     name = "component"
 
@@ -289,16 +334,17 @@ class ComponentSampler(Sampler):
         tables, J = problem.tables, problem.num_pseudo
         M, U = tables.M, tables.U
         width = max(U, M, tables.event_numel)
-        a_chunk, r_block = problem.chunk_sizes(J * width, 1, J * width)
+        draw_rows = problem.draw_rows  # [R]
+        share = problem.copies.to(tables.dtype).reciprocal()[draw_rows]  # 1 / copies
+        a_chunk, r_block = problem.chunk_sizes(J * width, 1, J * width, draw_rows.shape[0])
 
         def per_chunk(t: CandidateTerms) -> Tensor:
-            A_c, R, _ = t.coef.shape
+            A_c = t.coef.shape[0]
             total = torch.zeros(A_c, device=t.coef.device, dtype=t.coef.dtype)
-            for r0 in range(0, R, r_block):
-                r1 = min(R, r0 + r_block)
-                R_b = r1 - r0
-                rows = None if R_b == R else torch.arange(r0, r1, device=t.coef.device)
-                block = t.coef[:, r0:r1]
+            for e0 in range(0, draw_rows.shape[0], r_block):
+                rows = draw_rows[e0 : e0 + r_block]
+                R_b = rows.shape[0]
+                block = t.coef[:, rows]
                 values, _ = tables.sample(block, rows, J, generator)  # [A_c, J, R_b, *event]
                 N = A_c * J * R_b
                 flat = {name: v.reshape(N, *v.shape[3:]) for name, v in values.items()}
@@ -306,10 +352,11 @@ class ComponentSampler(Sampler):
                 den = log_einsum("anu,aux->anx", log_lik, t.log_c.unsqueeze(-1)).reshape(
                     A_c, J, R_b
                 )
-                index = tables.unit_inverse[r0:r1].expand(A_c, J, R_b, M)
+                index = tables.unit_inverse[rows].expand(A_c, J, R_b, M)
                 own = log_lik.reshape(A_c, J, R_b, U).gather(-1, index)  # log p(S | m, Z^r)
                 num = torch.logsumexp(block.unsqueeze(1) + own, -1)  # log f_r(S) [A_c, J, R_b]
-                total = total + ((num - den).mean(1) * t.outer[:, r0:r1]).sum(-1)
+                weight = t.outer[:, rows] * share[e0 : e0 + R_b]
+                total = total + ((num - den).mean(1) * weight).sum(-1)
             return total
 
         return problem.over_chunks(a_chunk, per_chunk)
@@ -457,9 +504,8 @@ class InformationGain(Planner):
     def evaluate(self, inputs: ScoringInputs) -> Scores:
         """``IG_a`` of Eq. draw_Z_X_a (summed over ``j``, or per pseudo-observation with
         ``normalise``) as both the utilities and the information gain: ``[A]``."""
-        tables = PseudoObservationTables(inputs.model, inputs.state, list(inputs.candidates))
-        problem = IGProblem(
-            inputs, tables, self.form, self.num_pseudo, self.max_support, self.max_elements
+        problem = IGProblem.build(
+            inputs, self.form, self.num_pseudo, self.max_support, self.max_elements
         )
         per_observation = self.sampling(problem)  # [A]
         out = per_observation if self.normalise else per_observation * self.num_pseudo

@@ -14,6 +14,9 @@ row-major order; the resampling schemes arrange their own uniforms (sorted, stra
 systematic) and pass them in. :func:`inverse_cdf_remainder` also returns where the uniform
 fell inside its category, so that one uniform draws a pair from a product of categoricals
 in two stages (the filter's concept, then its position distribution).
+:func:`multinomial_counts` draws only how many of ``n`` independent categorical draws fall in
+each category (a chain of binomials), for an estimator that depends on the draws only
+through those counts.
 """
 
 from __future__ import annotations
@@ -90,3 +93,26 @@ def categorical(logits: Tensor, generator: torch.Generator, num: int | None = No
     """Draws from ``softmax(logits)`` per row: ``[*B, M]`` -> ``[*B]`` (``num=None``) or
     ``[*B, num]`` (independent draws), by the inverse CDF of ``exp(logits − max)``."""
     return categorical_cdf(shifted_exp(logits).cumsum_(-1), generator, num)
+
+
+def multinomial_counts(weights: Tensor, totals: Tensor, generator: torch.Generator) -> Tensor:
+    """Counts ``N [*B, V] ~ Multinomial(n, p)`` with ``n = totals [*B]`` (whole numbers, as
+    floats) and ``p`` the rows of ``weights [*B, V]`` (non-negative, not necessarily
+    normalised, each row with a positive sum).
+
+    The law of the counts of ``n`` independent :func:`categorical` draws, drawn as the chain of
+    conditional binomials ``N_v ~ Binomial(n − Σ_{u<v} N_u, p_v / Σ_{u≥v} p_u)``: ``V − 1``
+    calls of ``torch.binomial`` on ``[*B]`` instead of ``n`` uniforms per row. A category of
+    weight 0 gets 0; once the weights left are all 0 the chain's ratio is exactly 1, so
+    rounding never puts a count there.
+    """
+    by_value = weights.movedim(-1, 0)
+    tail = by_value.flip(0).cumsum(0).flip(0)  # Σ_{u ≥ v} p_u
+    ratio = torch.where(tail > 0, by_value / tail, torch.zeros_like(tail)).clamp_(0, 1)
+    left = totals.to(weights.dtype).expand(weights.shape[:-1]).clone()
+    counts = torch.empty_like(by_value)
+    for v in range(by_value.shape[0] - 1):
+        counts[v] = torch.binomial(left, ratio[v].contiguous(), generator=generator)
+        left -= counts[v]
+    counts[-1] = left
+    return counts.movedim(0, -1)

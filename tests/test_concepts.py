@@ -61,12 +61,12 @@ def test_where_finds_the_places_and_what_names_them(run, env):
     first for at least 7, and wherever ``where`` found a place that ``what`` does not name,
     ``where`` used a concept of two places.
 
-    Measured at R = 300, seed 0: ``where`` 7 of 10, ``what`` 7 of 10. The learned map puts
-    entrance and bedroom_A in one concept (entrance 0.73, bedroom_A 0.25) that shares one
-    position distribution with the bathroom's concept, and toilet and bedroom_C in another
-    (0.59, 0.39): ``where`` takes entrance and bedroom_A to the bathroom and bedroom_C to the
-    toilet. (Before issue 17's rewrite of the update and the tie rule of ``select``, the same
-    settings took other paths and found 8 of 10: the count moves with the trajectory.)
+    Measured at R = 300, seed 0: ``where`` 7 of 10, ``what`` 7 of 10. The entrance's concept
+    shares its position distribution with the corridor's and bedroom_A's with the bathroom's,
+    and bedroom_B and the toilet share one concept (0.56, 0.42): ``where`` takes entrance to
+    the corridor, bedroom_A to the bathroom and toilet to bedroom_B. (Before issue 17's rewrite
+    of the update, the tie rule of ``select`` and the IG's merged particles, the same settings
+    took other paths and found 8, then 7 of 10: the count moves with the trajectory.)
     """
     cmap = ConceptMap.load(run / "concepts.yaml")
     grid = cmap.occupancy()

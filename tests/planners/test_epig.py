@@ -25,7 +25,8 @@ from spcoae_torch.experiments.methods import parse_method
 from spcoae_torch.models.bag_of_words import BagOfWords
 from spcoae_torch.models.gaussian_position import GaussianPosition
 from spcoae_torch.planners import make_planner
-from spcoae_torch.planners.epig import ExpectedPredictiveInformationGain, distinct_particles
+from spcoae_torch.planners.distinct import distinct_particles
+from spcoae_torch.planners.epig import ExpectedPredictiveInformationGain
 
 VOCABULARY = ["kitchen", "bedroom", "toilet"]
 OBSERVATIONS = [
@@ -243,7 +244,7 @@ def test_relabelled_particles_are_merged_and_score_alike(setting):
     L, K = model.L, model.K
     shuffled = relabelled(model, pf.state, torch.arange(L).flip(0), torch.roll(torch.arange(K), 1))
     w = pf.weights()
-    one, _ = distinct_particles(model, pf.state, w)
+    one = distinct_particles(model, pf.state, w).state
     both = ParticleState(
         n_ci=torch.cat([pf.state.n_ci, shuffled.n_ci]),
         stats={
@@ -253,9 +254,10 @@ def test_relabelled_particles_are_merged_and_score_alike(setting):
         log_weights=torch.cat([pf.state.log_weights, pf.state.log_weights]),
         log_evidence=pf.state.log_evidence,
     )
-    merged, summed = distinct_particles(model, both, torch.cat([w, w]) / 2)
-    assert merged.num_particles == one.num_particles
-    np.testing.assert_allclose(summed.sum().item(), 1.0, rtol=1e-12)
+    merged = distinct_particles(model, both, torch.cat([w, w]) / 2)
+    assert merged.state.num_particles == one.num_particles
+    assert int(merged.copies.sum()) == 2 * pf.state.num_particles
+    np.testing.assert_allclose(merged.weights.sum().item(), 1.0, rtol=1e-12)
     planner = ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0)
     xy = {"position": torch.as_tensor(CANDIDATES)}
     alone = planner.score(model, pf.state, xy, weights=w).utilities

@@ -29,7 +29,6 @@ from planner_reference import (
 
 from spcoae_torch.planners.base import validate
 from spcoae_torch.planners.information_gain import FORMS, IGProblem, InformationGain
-from spcoae_torch.planners.tables import PseudoObservationTables
 
 R = 24
 
@@ -96,8 +95,7 @@ def test_the_planner_s_defaults():
 def problem(state, max_elements: int) -> IGProblem:
     model, particles = state
     inputs = validate(model, particles, {"position": CANDIDATES}, None, None, None)
-    tables = PseudoObservationTables(model, particles, ["position"])
-    return IGProblem(inputs, tables, "paper", 4, 4096, max_elements)
+    return IGProblem.build(inputs, "paper", 4, 4096, max_elements)
 
 
 def largest_fitting(limit: int, fits) -> int:
@@ -109,11 +107,17 @@ def largest_fitting(limit: int, fits) -> int:
 @pytest.mark.parametrize(("width", "block", "r_width"), [(1, 1, 1), (3, 2, 5), (7, 40, 2)])
 def test_chunk_sizes_are_the_largest_that_fit(state, max_elements, width, block, r_width):
     p = problem(state, max_elements)
-    A = p.inputs.num_candidates
+    A, D = p.inputs.num_candidates, p.tables.R  # D distinct particles of the R
+    assert 1 < D < R and int(p.copies.sum()) == R
     a_chunk, r_block = p.chunk_sizes(width, block, r_width)
     assert isinstance(a_chunk, int) and isinstance(r_block, int)
-    assert a_chunk == largest_fitting(A, lambda a: a * R * width <= max_elements)
+    assert a_chunk == largest_fitting(A, lambda a: a * D * width <= max_elements)
     assert r_block == largest_fitting(
+        D, lambda r: r * block <= max_elements and a_chunk * r * r_width <= max_elements
+    )
+    # blocks over the R original particles (the component sampler's draw rows)
+    _, r_drawn = p.chunk_sizes(width, block, r_width, R)
+    assert r_drawn == largest_fitting(
         R, lambda r: r * block <= max_elements and a_chunk * r * r_width <= max_elements
     )
 
