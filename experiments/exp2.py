@@ -47,7 +47,7 @@ import torch  # noqa: E402
 
 from spcoae_torch.envs.environment import Environment  # noqa: E402
 from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density  # noqa: E402
-from spcoae_torch.experiments.runner import CHECKPOINT_EVERY  # noqa: E402
+from spcoae_torch.experiments.runner import CHECKPOINT_EVERY, IMAGE_EVERY  # noqa: E402
 from spcoae_torch.exploration.config import configure  # noqa: E402
 from spcoae_torch.exploration.explorer import Explorer, Step  # noqa: E402
 from spcoae_torch.exploration.modalities import SENTENCE, parse_modality  # noqa: E402
@@ -371,6 +371,7 @@ def run_experiment2(
         spacing=density.spacing,
         clearance=density.clearance,
         checkpoint_every=CHECKPOINT_EVERY,
+        image_every=IMAGE_EVERY,
     ).replace(settings)
     summary = explore(
         out,

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from spcoae_torch.errors import UserError
-from spcoae_torch.experiments.runner import CHECKPOINT_EVERY
+from spcoae_torch.experiments.runner import CHECKPOINT_EVERY, IMAGE_EVERY
 from spcoae_torch.exploration.config import (
     FilterConfig,
     ModelConfig,
@@ -112,8 +112,10 @@ class Method:
         """A run of this method: its planner, particles (``@R=`` wins over ``particles``),
         modalities, and the experiment's pseudo-observations ``J`` where it takes one;
         ``values`` are the other :class:`RunConfig` fields (``env``, ``seed``, ...); a
-        checkpoint every :data:`CHECKPOINT_EVERY` steps unless they say otherwise."""
+        checkpoint every :data:`CHECKPOINT_EVERY` steps and a TensorBoard picture every
+        :data:`IMAGE_EVERY` unless they say otherwise."""
         values.setdefault("checkpoint_every", CHECKPOINT_EVERY)
+        values.setdefault("image_every", IMAGE_EVERY)
         return RunConfig(
             planner=self.planner_config({"num_pseudo": pseudo} if pseudo is not None else {}),
             filter=FilterConfig(particles=self.particles or particles, **values.pop("filter", {})),

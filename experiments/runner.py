@@ -44,6 +44,7 @@ from spcoae_torch.exploration.run_store import CONFIG, LOG, RunFolder
 __all__ = [
     "ATTEMPTS",
     "CHECKPOINT_EVERY",
+    "IMAGE_EVERY",
     "FAILURE_COLUMNS",
     "Run",
     "SweepFailed",
@@ -63,6 +64,11 @@ ATTEMPTS = 2
 #: (an eighth of a 0.8 m run's time at one per step); a resumed run replays at most 9 logged
 #: steps, which gives the same run.
 CHECKPOINT_EVERY = 10
+#: Steps between an experiment run's TensorBoard pictures (besides the first and the last):
+#: one costs about 0.4 s (matplotlib's drawing and rendering), which at every 5 steps was
+#: more than the decisions and updates of a 0.8 m run together (cProfile of one run on
+#: 3LDK_05, 52 steps, R = 1000: 12 pictures 4.7 s, decisions 1.2 s, updates 0.9 s of 10.3 s).
+IMAGE_EVERY = 25
 #: The columns of ``failures.csv``.
 FAILURE_COLUMNS = ["run", "folder", "outcome", "attempts", "error", "first_error"]
 

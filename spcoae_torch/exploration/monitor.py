@@ -104,11 +104,14 @@ def learned_view(explorer: Explorer, top: int = 5) -> LearnedView:
     )
 
 
-def learned_figure(explorer: Explorer, title: str = "", legend: bool = True) -> plt.Figure:
+def learned_figure(
+    explorer: Explorer, title: str = "", legend: bool = True, view: LearnedView | None = None
+) -> plt.Figure:
     """The map with the best particle's concepts, position distributions (2σ ellipses
-    labelled with their words of positive PMI), the path and the robot, with a legend."""
+    labelled with their words of positive PMI), the path and the robot, with a legend
+    (``view``: the explorer's :func:`learned_view`, if the caller has it already)."""
     fig, ax = plt.subplots(figsize=(7, 7.6 if legend else 7))
-    learned_view(explorer).draw(
+    (view or learned_view(explorer)).draw(
         ax,
         explorer.env,
         top=3,
@@ -166,8 +169,9 @@ class TensorBoardMonitor:
     def picture(self, explorer: Explorer, n: int) -> None:
         """Log the learned map (``map/learned``) and the PMI words (``words/pmi``) at step
         ``n``."""
-        self.writer.add_figure("map/learned", learned_figure(explorer, f"step {n}"), n)
-        text = pmi_text(learned_view(explorer))
+        view = learned_view(explorer)
+        self.writer.add_figure("map/learned", learned_figure(explorer, f"step {n}", view=view), n)
+        text = pmi_text(view)
         if text:
             self.writer.add_text("words/pmi", text, n)
         self.pictured = n
