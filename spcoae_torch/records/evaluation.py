@@ -19,6 +19,7 @@ from torch import Tensor
 
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.models.base import unique_rows
 from spcoae_torch.records.metrics import weighted_ari
 
 
@@ -30,15 +31,23 @@ def predictive_assignments(
 ) -> tuple[Tensor, Tensor]:
     """MAP (C, i) of every candidate under every particle: ``given`` ``[A, *event]`` ->
     ``(concepts [R, A], positions [R, A])`` (:meth:`SpatialConceptModel.map_assignment`).
-    Memory: ``chunk · R · K`` values for the position alone, ``chunk · R · L · K`` otherwise."""
+
+    Computed once per distinct particle: particles whose counts and statistics are equal to
+    the bit (copies after resampling; not relabellings, whose MAP labels differ) have the same
+    MAP. Memory: ``chunk · D · K`` values for the position alone, ``chunk · D · L · K``
+    otherwise, for the ``D`` distinct particles."""
     A = next(iter(given.values())).shape[0]
+    R = state.num_particles
+    tensors = [state.n_ci, *(t for stats in state.stats.values() for t in stats.values())]
+    inverse, first = unique_rows(torch.cat([t.reshape(R, -1) for t in tensors], 1))
+    distinct = state.select(first)
     concepts, positions = [], []
     for start in range(0, A, chunk):
         part = {name: x[start : start + chunk].unsqueeze(1) for name, x in given.items()}
-        concept, position = model.map_assignment(state.n_ci, state.stats, part)  # [a, R]
+        concept, position = model.map_assignment(distinct.n_ci, distinct.stats, part)  # [a, D]
         concepts.append(concept)
         positions.append(position)
-    return torch.cat(concepts).T, torch.cat(positions).T
+    return torch.cat(concepts).T[inverse], torch.cat(positions).T[inverse]
 
 
 def padded_assignments(
