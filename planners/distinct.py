@@ -1,7 +1,7 @@
 """The distinct particles of a state: what the information planners compute once each.
 
 After resampling most of the ``R`` particles are copies (the paper resamples every step: at
-R = 1000 the final states of Experiment I's runs hold 14 to 386 distinct particles), and
+R = 1000 the final states of Experiment I's runs, trial 0, hold 14 to 386 distinct states), and
 particles that differ only by the labels of their concepts and position distributions predict
 the same observation at every position (the weak-limit priors are symmetric in the labels, a
 component's empty slots are all alike). A planner that reads the particles only through their
