@@ -44,10 +44,14 @@ class DistinctParticles:
     inverse: Tensor
 
     def draw_rows(self) -> Tensor:
-        """``[R]``: each group's index repeated ``copies`` times (groups in order), the rows of
-        a sampler that draws per original particle."""
-        groups = torch.arange(self.copies.shape[0], device=self.copies.device)
-        return groups.repeat_interleave(self.copies)
+        """:func:`draw_rows` of :attr:`copies`."""
+        return draw_rows(self.copies)
+
+
+def draw_rows(copies: Tensor) -> Tensor:
+    """``[R]``: each group's index repeated ``copies [D]`` times (groups in order), the rows of
+    a sampler that draws per original particle."""
+    return torch.arange(copies.shape[0], device=copies.device).repeat_interleave(copies)
 
 
 def distinct_particles(

@@ -87,7 +87,7 @@ from spcoae_torch.planners.base import (
     ScoringInputs,
     check_num_pseudo,
 )
-from spcoae_torch.planners.distinct import distinct_particles
+from spcoae_torch.planners.distinct import distinct_particles, draw_rows
 from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import PseudoObservationTables, log_einsum, softmax
 from spcoae_torch.rng import multinomial_counts
@@ -136,7 +136,6 @@ class IGProblem:
         max_support: the largest joint support enumerated.
         max_elements: bound on the elements of each intermediate tensor.
         copies: ``[D]`` long, the particles each merged one stands for.
-        draw_rows: ``[R]`` long, the merged particle of each original one (grouped).
     """
 
     inputs: ScoringInputs
@@ -146,7 +145,6 @@ class IGProblem:
     max_support: int
     max_elements: int
     copies: Tensor
-    draw_rows: Tensor
 
     @classmethod
     def build(
@@ -159,8 +157,7 @@ class IGProblem:
         merged = replace(inputs, state=distinct.state, weights=distinct.weights)
         tables = PseudoObservationTables(inputs.model, distinct.state, list(inputs.candidates))
         return cls(
-            merged, tables, form, num_pseudo, max_support, max_elements,
-            distinct.copies, distinct.draw_rows(),
+            merged, tables, form, num_pseudo, max_support, max_elements, distinct.copies
         )  # fmt: skip
 
     def support(self) -> tuple[dict[str, Tensor], int] | None:
@@ -334,15 +331,15 @@ class ComponentSampler(Sampler):
         tables, J = problem.tables, problem.num_pseudo
         M, U = tables.M, tables.U
         width = max(U, M, tables.event_numel)
-        draw_rows = problem.draw_rows  # [R]
-        share = problem.copies.to(tables.dtype).reciprocal()[draw_rows]  # 1 / copies
-        a_chunk, r_block = problem.chunk_sizes(J * width, 1, J * width, draw_rows.shape[0])
+        drawing = draw_rows(problem.copies)  # [R]: the merged particle of each original one
+        share = problem.copies.to(tables.dtype).reciprocal()[drawing]  # 1 / copies
+        a_chunk, r_block = problem.chunk_sizes(J * width, 1, J * width, drawing.shape[0])
 
         def per_chunk(t: CandidateTerms) -> Tensor:
             A_c = t.coef.shape[0]
             total = torch.zeros(A_c, device=t.coef.device, dtype=t.coef.dtype)
-            for e0 in range(0, draw_rows.shape[0], r_block):
-                rows = draw_rows[e0 : e0 + r_block]
+            for e0 in range(0, drawing.shape[0], r_block):
+                rows = drawing[e0 : e0 + r_block]
                 R_b = rows.shape[0]
                 block = t.coef[:, rows]
                 values, _ = tables.sample(block, rows, J, generator)  # [A_c, J, R_b, *event]
