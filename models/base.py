@@ -188,15 +188,16 @@ def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:
     generator = torch.Generator(device=device).manual_seed(20240607)
     direction = torch.randn(F, 1, generator=generator, device=device, dtype=keys.dtype)
     _, inverse = torch.unique((keys @ direction).squeeze(-1), return_inverse=True)
-    first = _first_rows(inverse)
+    first = first_rows(inverse)
     if not torch.equal(keys[first[inverse]], keys):
         _, inverse = torch.unique(keys, dim=0, return_inverse=True)
-        first = _first_rows(inverse)
+        first = first_rows(inverse)
     return inverse, first
 
 
-def _first_rows(inverse: Tensor) -> Tensor:
-    """``[U]`` the first index ``n`` with ``inverse[n] == u``."""
+def first_rows(inverse: Tensor) -> Tensor:
+    """``[U]`` the first index ``n`` with ``inverse[n] == u`` for groups ``inverse [N]`` in
+    ``[0, U)``, each group non-empty."""
     U = int(inverse.max()) + 1
     positions = torch.arange(inverse.shape[0], device=inverse.device)
     first = torch.full((U,), inverse.shape[0], device=inverse.device, dtype=torch.long)

@@ -24,7 +24,7 @@ from torch import Tensor
 
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
-from spcoae_torch.models.base import unique_rows
+from spcoae_torch.models.base import first_rows, unique_rows
 
 
 @dataclass(frozen=True)
@@ -72,8 +72,14 @@ def distinct_particles(
     ``equal_weights=True`` also keeps particles of different weights apart (what a sampler
     that draws ``copies · J`` pseudo-observations of a group needs).
     """
-    n = state.n_ci
-    ids = {c.name: c.unique_slots(state.stats[c.name])[1] for c in model.components}
+    copy_of = exact_first = torch.arange(state.num_particles, device=weights.device)
+    if state.lineages is not None:  # the keys below once per group of copies (the same keys)
+        copy_of, exact_first = state.distinct_rows()
+        if equal_weights and not torch.equal(weights, weights[exact_first][copy_of]):
+            copy_of = exact_first = torch.arange(state.num_particles, device=weights.device)
+    exact = state.select(exact_first)
+    n = exact.n_ci
+    ids = {c.name: c.unique_slots(exact.stats[c.name])[1] for c in model.components}
     rows = _label_order([ids[c.name] for c in model.components if c.attach == "C"], n.sum(-1))
     cols = _label_order([ids[c.name] for c in model.components if c.attach == "i"], n.sum(-2))
     L, K = n.shape[1:]
@@ -84,8 +90,9 @@ def distinct_particles(
         order = rows if c.attach == "C" else cols
         keys.append(ids[c.name].gather(1, order).to(n.dtype))
     if equal_weights:
-        keys.append(weights.to(n.dtype).unsqueeze(1))
-    inverse, first = unique_rows(torch.cat(keys, 1))
+        keys.append(weights[exact_first].to(n.dtype).unsqueeze(1))
+    inverse = unique_rows(torch.cat(keys, 1))[0].index_select(0, copy_of)
+    first = first_rows(inverse)
     D = first.shape[0]
     summed = torch.zeros(D, device=weights.device, dtype=weights.dtype)
     copies = torch.bincount(inverse, minlength=D)

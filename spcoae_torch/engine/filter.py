@@ -26,7 +26,7 @@ from torch import Tensor
 
 from spcoae_torch.engine.model import Encoded, SpatialConceptModel
 from spcoae_torch.engine.observation_log import ObservationLog
-from spcoae_torch.engine.particles import History, ParticleState
+from spcoae_torch.engine.particles import History, Lineages, ParticleState, stats_rows
 from spcoae_torch.engine.rejuvenation import (
     DEFAULT_EVERY,
     DEFAULT_SPLIT_MERGE,
@@ -49,33 +49,52 @@ class StepResult:
     rejuvenated: bool = False
 
 
-def propagate(
+def advance(
     model: SpatialConceptModel,
     state: ParticleState,
-    encoded: Encoded,
-    generator: torch.Generator,
-) -> tuple[ParticleState, Tensor]:
-    """Steps 1-2 for every particle: sample (C_n, i_n) from q_n and reweight.
+    batched: Encoded,
+    concept: Tensor,
+    position: Tensor,
+    log_increment: Tensor,
+    ancestors: Tensor | None,
+) -> ParticleState:
+    """Steps 2-3 once every particle has drawn ``(C_n, i_n) = (concept, position) [R]`` with
+    log incremental weight ``log_increment [R]`` (``batched``: the encoded observation with a
+    leading 1, read by all particles): the state with the observation added to each
+    particle's statistics, reweighted, and resampled to ``ancestors [R]`` (``None``: kept,
+    with its weights).
 
-    Returns the new state (weights not normalised, no resampling) and the log incremental
-    weights ``log Σ_{l,k} q̃(l, k)``: ``[R]``.
+    The statistics are updated once per lineage of the new state (:class:`Lineages`): a
+    lineage's children that drew one cell are equal, so the update of one of them, read by
+    the rest, is the same floats as updating every particle and selecting the ancestors'.
     """
-    batched = {name: x.unsqueeze(0) for name, x in encoded.items()}  # [1, *event]: all particles
-    concept, position, log_increment = model.sample_assignment(
-        state.n_ci, state.stats, batched, generator
+    lineages = Lineages.after_step(
+        state.lineages, concept * model.K + position, model.L * model.K, ancestors
     )
-    n_ci, stats = model.assign(state.n_ci, state.stats, batched, concept, position)
+    parents = lineages.first if ancestors is None else ancestors.index_select(0, lineages.first)
+    n_ci, stats = model.assign(
+        state.n_ci.index_select(0, parents),
+        stats_rows(state.stats, parents),
+        batched,
+        concept.index_select(0, parents),
+        position.index_select(0, parents),
+    )
     prior_weights = torch.log_softmax(state.log_weights, dim=0)
+    log_weights = state.log_weights + log_increment
     genealogy, history = state.recorded(concept, position)
+    if ancestors is not None:
+        log_weights = torch.zeros_like(log_weights)
+        genealogy = genealogy.resampled(ancestors)
+        history = None if history is None else history.select(ancestors)
     new_state = ParticleState(
-        n_ci=n_ci,
-        stats=stats,
-        log_weights=state.log_weights + log_increment,
+        n_ci=n_ci.index_select(0, lineages.inverse),
+        stats=stats_rows(stats, lineages.inverse),
+        log_weights=log_weights,
         log_evidence=state.log_evidence + torch.logsumexp(prior_weights + log_increment, 0),
         genealogy=genealogy,
         history=history,
     )
-    return new_state, log_increment
+    return replace(new_state, lineage_record=lineages.describing(new_state))
 
 
 class ParticleFilter:
@@ -126,7 +145,9 @@ class ParticleFilter:
         self.rejuvenation = Rejuvenation(
             rejuvenate, rejuvenate_window, rejuvenate_every, rejuvenate_split_merge
         )
-        self.state = model.init_state(num_particles, device=self.device, dtype=dtype)
+        state = model.init_state(num_particles, device=self.device, dtype=dtype)
+        single = Lineages.single(num_particles, self.device)  # every particle empty: one lineage
+        self.state = replace(state, lineage_record=single.describing(state))
         self.observation_log: ObservationLog | None = None
         if self.rejuvenation.active:
             for c in model.components:
@@ -166,16 +187,22 @@ class ParticleFilter:
         """Learn one observation (Algorithm 1). Bad input raises ``ValueError`` unchanged."""
         encoded = self.encode(observation)
         before = self.state.log_evidence
-        state, _ = propagate(self.model, self.state, encoded, self.generator)
-        if not torch.isfinite(state.log_weights).any():
+        batched = {name: x.unsqueeze(0) for name, x in encoded.items()}  # [1, *event]: all
+        concept, position, log_increment = self.model.sample_assignment(
+            self.state.n_ci, self.state.stats, batched, self.generator, lineages=self.state.lineages
+        )
+        log_weights = self.state.log_weights + log_increment
+        if not torch.isfinite(log_weights).any():
             raise FloatingPointError("every particle has zero weight for this observation")
-        ess = float(state.effective_sample_size())
+        weights = torch.softmax(log_weights, dim=0)
+        ess = float(1.0 / (weights * weights).sum())
         resample = self.ess_threshold is None or ess < self.ess_threshold * self.num_particles
+        ancestors = None
         if resample:
-            ancestors = self._resample(
-                state.normalized_weights(), self.generator, self.num_particles
-            )
-            state = state.select(ancestors)
+            ancestors = self._resample(weights, self.generator, self.num_particles)
+        state = advance(
+            self.model, self.state, batched, concept, position, log_increment, ancestors
+        )
         rejuvenated = False
         if self.observation_log is not None:
             self.observation_log.append(encoded)

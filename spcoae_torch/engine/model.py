@@ -16,7 +16,7 @@ import torch
 from torch import Tensor
 
 from spcoae_torch.engine.concept_prior import ConceptPrior
-from spcoae_torch.engine.particles import ParticleState
+from spcoae_torch.engine.particles import Lineages, ParticleState
 from spcoae_torch.models.base import Component, Stats
 from spcoae_torch.rng import inverse_cdf, inverse_cdf_remainder, shifted_exp
 
@@ -120,7 +120,13 @@ class SpatialConceptModel:
         return total
 
     def sample_assignment(
-        self, n_ci: Tensor, stats: Mapping[str, Stats], encoded: Encoded, generator: torch.Generator
+        self,
+        n_ci: Tensor,
+        stats: Mapping[str, Stats],
+        encoded: Encoded,
+        generator: torch.Generator,
+        *,
+        lineages: Lineages | None = None,
     ) -> tuple[Tensor, Tensor, Tensor]:
         """Draw ``(C_n, i_n) ~ q_n(l, k) ∝ q̃(l, k)`` (Eq. qn) and return it with the log of
         the normaliser ``log Σ_{l,k} q̃(l, k)`` (Eq. weight_sum_ci): three ``[*B, R]`` tensors.
@@ -136,29 +142,44 @@ class SpatialConceptModel:
         that concept (:func:`~spcoae_torch.rng.inverse_cdf_remainder`), the position by the
         inverse CDF over ``k`` of ``p(i_n = k | l, counts) e^{v_k}``: the (l, k) of the inverse
         CDF of the table in (l, k) order, up to rounding at the bin edges.
+
+        ``lineages`` (the filter's, ``*B`` empty): the predictives, the concept masses and
+        their CDF are computed once per lineage ``[U, ..]`` and read by each of its particles,
+        the same floats as computing them per particle (copies hold the same statistics).
         """
-        on_concept, on_position = self.side_log_predictives(stats, encoded)
-        shape = torch.broadcast_shapes(
-            n_ci.shape[:-2], *(t.shape[:-1] for t in (on_concept, on_position) if t is not None)
-        )  # [*B, R]
+        if lineages is not None and lineages.num_lineages == n_ci.shape[0]:
+            lineages = None  # no copies: nothing to share
+        rows_ci, rows_stats = n_ci, stats
+        if lineages is not None:
+            first = lineages.first
+            rows_ci = n_ci.index_select(0, first)
+            rows_stats = {
+                name: {key: t.index_select(0, first) for key, t in s.items()}
+                for name, s in stats.items()
+            }
+        on_concept, on_position = self.side_log_predictives(rows_stats, encoded)
         if on_position is not None:
             peak = on_position.amax(-1, keepdim=True)
             peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
             weights = (on_position - peak).exp_()  # e^{v_k − v*}: [*B, R, K]
         else:
             peak = torch.zeros((), dtype=n_ci.dtype, device=n_ci.device)
-            weights = torch.ones(self.K, dtype=n_ci.dtype, device=n_ci.device).expand(
-                *shape, self.K
-            )
-        log_rows = self.prior.log_concept_mass(n_ci, weights)  # [*B, R, L]
+            weights = torch.ones(self.K, dtype=n_ci.dtype, device=n_ci.device)
+        log_rows = self.prior.log_concept_mass(rows_ci, weights)  # [*B, R, L]
         if on_concept is not None:
             log_rows = log_rows + on_concept
         log_rows = log_rows + peak
         log_increment = torch.logsumexp(log_rows, -1)
+        cdf = shifted_exp(log_rows).cumsum_(-1)
+        if lineages is not None:
+            inverse = lineages.inverse
+            log_increment, cdf = log_increment[inverse], cdf.index_select(0, inverse)
+            if weights.dim() > 1:
+                weights = weights.index_select(0, inverse)
         uniforms = torch.rand(
-            (*shape, 1), generator=generator, device=n_ci.device, dtype=n_ci.dtype
+            (*cdf.shape[:-1], 1), generator=generator, device=n_ci.device, dtype=n_ci.dtype
         )
-        concept, rest = inverse_cdf_remainder(shifted_exp(log_rows).cumsum_(-1), uniforms)
+        concept, rest = inverse_cdf_remainder(cdf, uniforms)
         within = self.prior.position_mass(n_ci, concept, weights)  # [*B, R, K]
         position = inverse_cdf(within.cumsum_(-1), rest).squeeze(-1)
         return concept, position, log_increment

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Stats
+from spcoae_torch.models.base import Stats, first_rows, unique_rows
 
 
 @dataclass(frozen=True)
@@ -113,6 +114,80 @@ class History:
 
 
 @dataclass(frozen=True)
+class Lineages:
+    """Which particles share their whole assignment history (so equal counts and statistics).
+
+    Attributes:
+        inverse: ``[R]`` long, the lineage of each particle, in ``[0, U)``.
+        first: ``[U]`` long, one particle of each lineage (the first).
+        tensors: the counts and statistics they describe (the tensor objects, not copies):
+            a state whose counts or statistics were replaced is not described
+            (:attr:`ParticleState.lineages` is then ``None``).
+
+    The paper's filter resamples every step, so most particles are copies: after 100
+    observations of the update benchmark's ten places, 1000 particles hold 12 lineages. A step
+    that draws ``(C_n, i_n)`` computes the terms of Eq. (qn) once per lineage
+    (:meth:`~spcoae_torch.engine.model.SpatialConceptModel.sample_assignment`); the children of
+    one lineage that drew the same cell form one lineage again (:meth:`after_step`).
+    """
+
+    inverse: Tensor
+    first: Tensor
+    tensors: tuple[Tensor, ...] = ()
+
+    def describing(self, state: ParticleState) -> Lineages:
+        """These lineages, recorded as those of ``state``'s counts and statistics."""
+        return Lineages(self.inverse, self.first, state.particle_tensors())
+
+    def describe(self, state: ParticleState) -> bool:
+        """Whether these are the lineages of ``state``'s tensors (the same objects)."""
+        current = state.particle_tensors()
+        return len(current) == len(self.tensors) and all(
+            a is b for a, b in zip(current, self.tensors, strict=True)
+        )
+
+    @classmethod
+    def of(cls, keys: Tensor) -> Lineages:
+        """The lineages of particles with integer ``keys [R]`` (equal key, one lineage)."""
+        _, inverse = torch.unique(keys, return_inverse=True)
+        return cls(inverse, first_rows(inverse))
+
+    @classmethod
+    def single(cls, num_particles: int, device: torch.device) -> Lineages:
+        """Every particle in one lineage (the empty particles before the first observation)."""
+        return cls(
+            torch.zeros(num_particles, dtype=torch.long, device=device),
+            torch.zeros(1, dtype=torch.long, device=device),
+        )
+
+    @property
+    def num_lineages(self) -> int:
+        return self.first.shape[0]
+
+    @staticmethod
+    def after_step(
+        lineages: Lineages | None, cell: Tensor, num_cells: int, ancestors: Tensor | None
+    ) -> Lineages:
+        """The lineages once each particle has drawn its ``cell [R]`` (``C_n K + i_n``, in
+        ``[0, num_cells)``) and the particles were resampled to ``ancestors [R]`` (``None``: no
+        resampling). ``lineages=None`` (unknown, e.g. after rejuvenation's moves, which change
+        particles one at a time) counts every particle as its own lineage."""
+        if lineages is None:
+            parent = torch.arange(cell.shape[0], device=cell.device)
+        else:
+            parent = lineages.inverse
+        keys = parent * num_cells + cell
+        return Lineages.of(keys if ancestors is None else keys.index_select(0, ancestors))
+
+
+def stats_rows(stats: Mapping[str, Stats], rows: Tensor) -> dict[str, Stats]:
+    """Every component's statistics at rows ``rows [M]`` of their leading (particle) dim."""
+    return {
+        name: {key: t.index_select(0, rows) for key, t in s.items()} for name, s in stats.items()
+    }
+
+
+@dataclass(frozen=True)
 class ParticleState:
     """All particles at once (immutable: an update makes a new state).
 
@@ -125,6 +200,9 @@ class ParticleState:
         genealogy: the assignments of every step (see :class:`Genealogy`).
         history: ``None`` (the paper's filter: the genealogy holds the assignments), or every
             particle's own history (see :class:`History`; the genealogy is then empty).
+        lineage_record: which particles are copies of one another (see :class:`Lineages`),
+            recorded by the filter for these counts and statistics; read it through
+            :attr:`lineages`.
     """
 
     n_ci: Tensor
@@ -133,6 +211,19 @@ class ParticleState:
     log_evidence: Tensor
     genealogy: Genealogy = field(default_factory=Genealogy)
     history: History | None = None
+    lineage_record: Lineages | None = None
+
+    @property
+    def lineages(self) -> Lineages | None:
+        """The recorded lineages if they describe this state's counts and statistics, else
+        ``None`` (unknown: a selection of rows, a state moved by rejuvenation, loaded from a
+        checkpoint, or made by replacing its tensors)."""
+        record = self.lineage_record
+        return record if record is not None and record.describe(self) else None
+
+    def particle_tensors(self) -> tuple[Tensor, ...]:
+        """The counts and every component's statistics, in a fixed order: ``[R, ...]`` each."""
+        return (self.n_ci, *(t for stats in self.stats.values() for t in stats.values()))
 
     @property
     def num_particles(self) -> int:
@@ -174,15 +265,28 @@ class ParticleState:
         (``index_select``: the rows of advanced indexing, 1.4-1.9x faster at R = 1000)."""
         return ParticleState(
             n_ci=self.n_ci.index_select(0, ancestors),
-            stats={
-                name: {key: t.index_select(0, ancestors) for key, t in stats.items()}
-                for name, stats in self.stats.items()
-            },
+            stats=stats_rows(self.stats, ancestors),
             log_weights=torch.zeros_like(self.log_weights),
             log_evidence=self.log_evidence,
             genealogy=self.genealogy.resampled(ancestors),
             history=None if self.history is None else self.history.select(ancestors),
         )
+
+    def distinct_rows(self) -> tuple[Tensor, Tensor]:
+        """The particles whose counts and statistics are equal to the bit: ``(inverse [R],
+        first [D])`` as :func:`~spcoae_torch.models.base.unique_rows` of every tensor's rows.
+
+        With :attr:`lineages` the rows compared are one per lineage (copies are equal), so the
+        cost is in ``U`` instead of ``R``; the groups, their order and their first particles
+        are the same as comparing all ``R`` rows."""
+        tensors, lineages = self.particle_tensors(), self.lineages
+        if lineages is None:
+            R = self.num_particles
+            return unique_rows(torch.cat([t.reshape(R, -1) for t in tensors], 1))
+        U = lineages.num_lineages
+        rows = torch.cat([t.index_select(0, lineages.first).reshape(U, -1) for t in tensors], 1)
+        inverse = unique_rows(rows)[0].index_select(0, lineages.inverse)
+        return inverse, first_rows(inverse)
 
     def normalized_weights(self) -> Tensor:
         """``[R]`` weights summing to one."""

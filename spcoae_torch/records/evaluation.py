@@ -19,7 +19,6 @@ from torch import Tensor
 
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
-from spcoae_torch.models.base import unique_rows
 from spcoae_torch.records.metrics import weighted_ari
 
 
@@ -37,9 +36,7 @@ def predictive_assignments(
     MAP. Memory: ``chunk · D · K`` values for the position alone, ``chunk · D · L · K``
     otherwise, for the ``D`` distinct particles."""
     A = next(iter(given.values())).shape[0]
-    R = state.num_particles
-    tensors = [state.n_ci, *(t for stats in state.stats.values() for t in stats.values())]
-    inverse, first = unique_rows(torch.cat([t.reshape(R, -1) for t in tensors], 1))
+    inverse, first = state.distinct_rows()
     distinct = state.select(first)
     concepts, positions = [], []
     for start in range(0, A, chunk):
