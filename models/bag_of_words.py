@@ -153,13 +153,21 @@ class BagOfWords(Component):
                 dot = torch.einsum("...g,rlg->...rl", x.squeeze(-2), log_phi)
             else:
                 dot = torch.einsum("...rg,rlg->...rl", x, log_phi)
-            # xlogy: an empty bag contributes 0 · log(...) = 0 even when the normaliser is 0
-            # (no word known yet, G = 0), where a plain product would give 0 · (-inf) = nan.
-            return dot - torch.xlogy(words.unsqueeze(-1), total + G * self.beta)
+            return dot - words.unsqueeze(-1) * self._log_normaliser(total)
         a = counts + self.beta
         xl = x.unsqueeze(-2)  # [*B, R|1, 1, G]
         numerator = (torch.lgamma(a + xl) - torch.lgamma(a)).sum(-1)
         return numerator - self._log_rising(total + G * self.beta, words.unsqueeze(-1))
+
+    def _log_normaliser(self, total: Tensor) -> Tensor:
+        """``log(t_l + G β)`` per slot, ``[R, L]``, for the plug-in product's ``|S| log(t_l +
+        G β)``: the same floats as ``torch.xlogy(|S|, t_l + G β)`` once multiplied by ``|S|``
+        (``xlogy`` is ``x · log(y)`` with the scalar ``log``, not the vectorised one of
+        ``torch.log``), computed per slot rather than per (bag, slot); 0 where the normaliser
+        is 0 (no word known yet, ``G = 0``: every bag is empty and contributes 0)."""
+        norm = total + self.vocabulary_size * self.beta
+        log_norm = torch.xlogy(torch.ones((), dtype=norm.dtype, device=norm.device), norm)
+        return torch.where(norm > 0, log_norm, torch.zeros_like(log_norm))
 
     @staticmethod
     def _log_rising(base: Tensor, length: Tensor) -> Tensor:
@@ -208,18 +216,23 @@ class BagOfWords(Component):
         batch = slot.shape[:-1]
         if G == 0:  # no word known yet: the only utterance is the empty bag
             return a.new_zeros(*batch, R, 0)
-        alpha = a.expand(*batch, R, L, G).gather(-2, slot[..., None, None].expand(*batch, R, 1, G))
-        alpha = alpha.squeeze(-2).reshape(-1, G)  # [N, G]
-        lengths = self._lengths(alpha.shape[0], generator).unsqueeze(-1)  # [N, 1]
+        rows = (slot + torch.arange(R, device=a.device) * L).reshape(-1)  # (r, l) of each: [N]
+        N = rows.shape[0]
+        lengths = self._lengths(N, generator).unsqueeze(-1)  # [N, 1]
         longest = int(lengths.max()) if lengths.numel() else 0
-        counts = torch.zeros_like(alpha)
+        counts = a.new_zeros(N, G)
         if longest == 0:  # no draw asked, or only empty utterances heard: every bag is empty
             return counts.reshape(*batch, R, G)
-        if self.predictive == "paper":  # words i.i.d. from the posterior mean
-            words = torch.multinomial(alpha, longest, replacement=True, generator=generator)
+        if self.predictive == "paper" and longest == 1:  # one word: torch's exponential race
+            alpha = a.reshape(R * L, G)[rows]  # [N, G]
+            words = torch.multinomial(alpha, 1, replacement=True, generator=generator)
+            counts.scatter_add_(-1, words, (lengths > 0).to(counts.dtype))
+        elif self.predictive == "paper":  # words i.i.d. from the posterior mean
+            words = _draw_from_rows(a.reshape(R * L, G), rows, longest, generator)
             spoken = torch.arange(longest, device=a.device) < lengths
             counts.scatter_add_(-1, words, spoken.to(counts.dtype))
         else:  # Polya urn: each word drawn joins the counts
+            alpha = a.reshape(R * L, G)[rows]  # [N, G]
             for b in range(longest):
                 word = torch.multinomial(alpha + counts, 1, generator=generator)
                 counts.scatter_add_(-1, word, (lengths > b).to(counts.dtype))
@@ -249,3 +262,26 @@ class BagOfWords(Component):
         self.words = list(state["words"])
         self.index = {word: g for g, word in enumerate(self.words)}
         self.lengths = list(state["lengths"])
+
+
+def _draw_from_rows(weights: Tensor, rows: Tensor, num: int, generator: torch.Generator) -> Tensor:
+    """``num`` independent draws from row ``rows[n]`` of ``weights [Q, G]`` (positive), for
+    each ``n``: ``[N, num]`` long, without a ``[N, G]`` copy of the rows.
+
+    The inverse CDF of every row used, normalised to end at 1 and shifted by the row's rank
+    ``q`` among the rows used, is one non-decreasing sequence (row ``q`` spans ``(q, q + 1]``),
+    so one ``searchsorted`` of ``q + u`` (``u`` uniform in [0, 1)) draws every word: the law of
+    ``torch.multinomial`` with replacement, up to rounding at the bin edges (``q + F`` is
+    rounded on a grid of ``(q + 1) · 2⁻⁵²``).
+    """
+    used, rank = torch.unique(rows, return_inverse=True)
+    cdf = weights[used].cumsum(-1)
+    cdf = cdf / cdf[:, -1:]
+    G = cdf.shape[-1]
+    shift = rank.unsqueeze(-1).to(cdf.dtype)  # [N, 1]
+    start = torch.arange(used.shape[0], device=cdf.device, dtype=cdf.dtype).unsqueeze(-1)
+    uniforms = torch.rand(
+        rows.shape[0], num, generator=generator, device=cdf.device, dtype=cdf.dtype
+    )
+    index = torch.searchsorted((cdf + start).reshape(-1), shift + uniforms, right=True)
+    return (index - rank.unsqueeze(-1) * G).clamp_(0, G - 1)

@@ -274,15 +274,30 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor) -> Tensor:
     and ``x``'s trailing dims).
 
     Forward substitution in closed form when ``D == 2`` (one coordinate at a time, with no
-    ``[*B, *S, D]`` difference tensor); otherwise one LAPACK solve per factor with the ``B``
-    leading elements as its right-hand sides (not ``B`` solves per factor).
+    ``[*B, *S, D]`` difference tensor). Otherwise, when ``x`` is one value per leading element
+    (its ``S`` dims all 1: the filter's observation, the planners' pseudo-observations), the
+    factors are inverted once (``L⁻¹``, ``[*S, D, D]``) and ``L⁻¹ x − L⁻¹ μ`` of every element
+    and slot is one matrix product ``[x, 1] [prod(B), D + 1] @ [L⁻ᵀ; −(L⁻¹ μ)ᵀ] [D + 1,
+    prod(S) D]`` (no difference tensor; equal to the solve within rounding); else one LAPACK
+    solve per factor with the ``B`` leading elements as its right-hand sides.
     """
     if tril.shape[-1] == 2:
         y1 = (x[..., 0] - loc[..., 0]) / tril[..., 0, 0]
         y2 = (x[..., 1] - loc[..., 1] - tril[..., 1, 0] * y1) / tril[..., 1, 1]
         return y1.pow(2) + y2.pow(2)
+    D, S = tril.shape[-1], tril.shape[:-2]
+    x_slots = x.shape[x.dim() - 1 - len(S) : -1]
+    if x.dim() > len(S) and all(d == 1 for d in x_slots):
+        eye = torch.eye(D, dtype=tril.dtype, device=tril.device).expand_as(tril)
+        inverse = torch.linalg.solve_triangular(tril, eye, upper=False)  # L⁻¹ [*S, D, D]
+        shift = (inverse @ loc.unsqueeze(-1)).squeeze(-1)  # L⁻¹ μ [*S, D]
+        weights = torch.cat([inverse.reshape(-1, D).T, -shift.reshape(1, -1)])  # [D + 1, S D]
+        batch = x.shape[: x.dim() - 1 - len(S)]
+        flat = x.reshape(-1, D)
+        ones = torch.ones_like(flat[:, :1])
+        y = torch.cat([flat, ones], 1) @ weights  # L⁻¹ x − L⁻¹ μ: [prod(B), prod(S) D]
+        return y.pow_(2).reshape(*batch, *S, D).sum(-1)
     diff = x - loc
-    D = diff.shape[-1]
     slots = diff.shape[diff.dim() - 1 - (tril.dim() - 2) : -1]  # S'
     columns = diff.reshape(-1, *slots, D).movedim(0, -1)  # [*S', D, prod(B)]
     solved = torch.linalg.solve_triangular(tril.expand(*slots, D, D), columns, upper=False)

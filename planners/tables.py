@@ -444,11 +444,15 @@ class PseudoObservationTables:
             ``S ~ p(S | l, k, Z^r)``, the draw of Eq. draw_Z_X_a).
         """
         units = categorical(logits, generator, num).permute(0, 2, 1)  # [A, num, R_b]
-        stats = self.state.stats if rows is None else self.state.select(rows).stats
-        values = {
-            c.name: c.sample(stats[c.name], self.unit_to_slot(units, c), generator)
-            for c in self.sampled
-        }
+        inverse = self.unit_inverse if rows is None else self.unit_inverse[rows]  # [R_b, M]
+        distinct = inverse.expand(units.shape[0], num, -1, -1).gather(-1, units.unsqueeze(-1))
+        values = {}
+        for c in self.sampled:  # from one "particle" whose slots are c's distinct slots
+            index = self.unit_slot[c.name]
+            slot = distinct if index is None else index[distinct]  # [A, num, R_b, 1]
+            unique = {key: t.transpose(0, 1) for key, t in self.slots[c.name].unique.items()}
+            x = c.sample(unique, slot.reshape(-1, 1), generator)  # [A num R_b, 1, *event]
+            values[c.name] = x.reshape(*units.shape, *x.shape[2:])
         return values, units
 
     @property

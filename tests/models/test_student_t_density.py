@@ -1,7 +1,9 @@
 """``GaussianPosition.log_predictive`` (the Student-t of Eq. x_n with the normaliser and the
 Cholesky factor once per slot) against scipy's ``multivariate_t.logpdf`` built from the NIW
 posterior written out here in numpy: D = 1, 2 (the closed-form forward substitution), 3 and 5
-(one LAPACK solve with the candidates as right-hand sides), every batch layout the filter,
+(one value per element, "shared" and "candidates": one matrix product with the inverted
+factors; a value per particle: one LAPACK solve with the candidates as right-hand sides;
+a wrong shift or a transposed inverse fails here), every batch layout the filter,
 the planners and the padded ARI use, including stats with their own batch dims (the expand
 branch); tolerance 1e-10 absolute on log densities of order 10."""
 

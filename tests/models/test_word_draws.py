@@ -1,0 +1,63 @@
+"""The paper predictive's pseudo-utterances (``BagOfWords.sample``) against the multinomial
+law they must follow, per (particle, slot), tested with scipy's chi-square: words of four
+(particle, slot) rows drawn in one call (one inverse CDF over all of them), batch dims in
+front, one word and several; and the per-slot log normaliser of the plug-in product equals
+``torch.xlogy`` of every (bag, slot) to the bit."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from scipy import stats as st
+
+from spcoae_torch.models.bag_of_words import BagOfWords
+
+F64 = torch.float64
+
+
+def bag(counts: torch.Tensor, length: int) -> BagOfWords:
+    words = BagOfWords(beta=0.1, pseudo_length=length)
+    words.encode([f"w{g}" for g in range(counts.shape[-1])], device=torch.device("cpu"), dtype=F64)
+    return words
+
+
+COUNTS = torch.tensor(
+    [
+        [[5.0, 0.0, 2.0, 0.0, 1.0, 0.0], [0.0, 9.0, 0.0, 0.0, 0.0, 0.0]],
+        [[0.0, 0.0, 0.0, 3.0, 3.0, 0.0], [1.0, 1.0, 1.0, 1.0, 1.0, 1.0]],
+    ],
+    dtype=F64,
+)  # [R = 2, L = 2, G = 6]; beta = 0.1 keeps every word possible, the last often rare
+
+
+@pytest.mark.parametrize("length", [1, 4])
+def test_every_slot_s_words_follow_its_posterior_mean(length):
+    words = bag(COUNTS, length)
+    draws = 6000
+    # rows (r, l) = (0, 1), (1, 0), (1, 1): a row's place among those drawn is not its index
+    slot = torch.tensor([[1, 0], [1, 1]]).repeat(draws, 1)  # [*B = 2 draws, R]
+    generator = torch.Generator().manual_seed(0)
+    sample = words.sample({"counts": COUNTS}, slot, generator)  # [3 draws, R, G]
+    assert sample.shape == (2 * draws, 2, 6)
+    assert torch.equal(sample.sum(-1), torch.full((2 * draws, 2), float(length), dtype=F64))
+    p_values = []
+    for r, l in ((0, 1), (1, 0), (1, 1)):
+        rows = slot[:, r] == l
+        observed = sample[rows, r].sum(0)
+        mean = (COUNTS[r, l] + 0.1) / (COUNTS[r, l] + 0.1).sum()
+        p_values.append(st.chisquare(observed.numpy(), mean.numpy() * observed.sum().item())[1])
+    assert min(p_values) > 1e-4, p_values
+
+
+def test_the_per_slot_normaliser_is_xlogy_to_the_bit():
+    words = bag(COUNTS, 4)
+    generator = torch.Generator().manual_seed(2)
+    x = torch.randint(0, 4, (8, 1, 6), generator=generator).to(F64)  # [N, 1, G] bags
+    # 10⁵ slots: torch.log (vectorised) differs from xlogy's scalar log in ~2 of 10⁴ values
+    counts = torch.rand(1000, 100, 6, generator=generator, dtype=F64) * 30
+    got = words.log_predictive({"counts": counts}, x)
+    log_phi = torch.log(counts + 0.1)
+    dot = torch.einsum("...g,rlg->...rl", x.squeeze(-2), log_phi)
+    total = counts.sum(-1) + 6 * 0.1
+    want = dot - torch.xlogy(x.sum(-1).unsqueeze(-1), total)
+    assert torch.equal(got, want)
