@@ -4,7 +4,9 @@ once per lineage.
 
 References, independent of the lineage code: the filter run with its lineages erased before
 every update (each particle its own lineage: the per-particle computation), compared bit for
-bit; the genealogy's histories, whose distinct rows must be the lineages exactly; and
+bit (also with rejuvenation, which groups the particles by their lineages and records its
+groups as the new ones, possibly finer than the histories); the genealogy's histories, whose
+distinct rows must be the lineages exactly in the paper's filter; and
 ``unique_rows`` of every particle's tensors for :meth:`ParticleState.distinct_rows`. A key
 that forgets the parent lineage or the cell drawn, or a representative that is not a member
 of its lineage, fails these tests (checked by breaking each on purpose)."""
@@ -141,12 +143,38 @@ def test_a_state_with_replaced_counts_or_statistics_has_no_lineages():
     assert replace(state, stats=changed).lineages is None
 
 
+@pytest.mark.parametrize("every", [1, 3])
+def test_a_rejuvenating_filter_with_lineages_equals_it_without_to_the_bit(every):
+    options = {"rejuvenate": 1, "rejuvenate_window": 6, "rejuvenate_every": every}
+    shared, alone = make_filter(5, False, **options), make_filter(5, False, **options)
+    for step, observation in enumerate(observations(30, seed=9)):
+        shared.update(observation)
+        alone.state = replace(alone.state, lineage_record=None)
+        alone.update(observation)
+        a, b = shared.state.tensors(), alone.state.tensors()
+        for key in a:
+            assert torch.equal(a[key], b[key]), (step, key)
+        # rejuvenation's groups are kept as lineages: one history and one set of statistics
+        # each (two groups whose moves made their histories equal stay apart: a finer split)
+        lineages = shared.state.lineages
+        assert lineages is not None
+        histories = torch.cat([shared.state.concepts, shared.state.positions], 1).to(F64)
+        inverse, _ = unique_rows(histories)
+        pairs = torch.unique(torch.stack([inverse, lineages.inverse], 1), dim=0)
+        assert pairs.shape[0] == lineages.num_lineages >= int(inverse.max()) + 1
+        members = lineages.first[lineages.inverse]
+        for t in shared.state.particle_tensors():
+            assert torch.equal(t, t[members])
+
+
 def test_a_step_that_moves_histories_or_a_checkpoint_forgets_the_lineages():
-    pf = make_filter(2, vision=False, rejuvenate=1, rejuvenate_window=5, rejuvenate_every=1)
+    pf = make_filter(
+        2, False, rejuvenate=1, rejuvenate_window=5, rejuvenate_every=1, rejuvenate_split_merge=1
+    )
     data = observations(12, seed=8)
     for observation in data[:6]:
         pf.update(observation)
-    assert pf.state.lineages is None  # rejuvenation moved particles one at a time
+    assert pf.state.lineages is None  # split-merge proposals move particles one at a time
     plain = make_filter(2, vision=False)
     for observation in data[:6]:
         plain.update(observation)

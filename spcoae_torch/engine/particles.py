@@ -117,6 +117,10 @@ class History:
 class Lineages:
     """Which particles share their whole assignment history (so equal counts and statistics).
 
+    Particles of one lineage have one history; in the paper's filter the converse holds too
+    (one lineage per distinct history). After rejuvenation, whose groups become the lineages,
+    two groups whose moves made their histories equal stay apart: a finer split, still exact.
+
     Attributes:
         inverse: ``[R]`` long, the lineage of each particle, in ``[0, U)``.
         first: ``[U]`` long, one particle of each lineage (the first).
@@ -125,7 +129,7 @@ class Lineages:
             (:attr:`ParticleState.lineages` is then ``None``).
 
     The paper's filter resamples every step, so most particles are copies: after 100
-    observations of the update benchmark's ten places, 1000 particles hold 12 lineages. A step
+    observations of the update benchmark's ten places, 1000 particles hold 13 lineages. A step
     that draws ``(C_n, i_n)`` computes the terms of Eq. (qn) once per lineage
     (:meth:`~spcoae_torch.engine.model.SpatialConceptModel.sample_assignment`); the children of
     one lineage that drew the same cell form one lineage again (:meth:`after_step`).

@@ -57,7 +57,7 @@ the words known now.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 from torch import Tensor
@@ -65,8 +65,8 @@ from torch import Tensor
 from spcoae_torch.engine.gibbs import KINDS, GibbsSampler, where_rows
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.observation_log import ObservationLog
-from spcoae_torch.engine.particles import History, ParticleState
-from spcoae_torch.models.base import Stats, unique_rows
+from spcoae_torch.engine.particles import History, Lineages, ParticleState
+from spcoae_torch.models.base import Stats, first_rows, unique_rows
 from spcoae_torch.rng import categorical_cdf, shifted_exp
 
 #: The defaults of ``--rejuvenate-window``, ``--rejuvenate-every`` and
@@ -149,17 +149,19 @@ def rejuvenate(
             together and keep them copies).
 
     Returns the moved state: counts ``n_ci [R, L, K]``, statistics and histories changed, the
-    log weights ``[R]`` and the log evidence unchanged.
+    log weights ``[R]`` and the log evidence unchanged; without split-merge proposals its final
+    groups (equal histories, equal statistics) are recorded as its lineages.
 
     Computed on the distinct histories only. Right after resampling most particles are copies
     (path degeneracy: tens of distinct histories among R = 1000), and particles with the same
     history have the same statistics, hence the same full conditional at a site. So the
-    particles are grouped by history, each group's conditional q̃ [U, L, K] is computed once
-    (``model.remove``, ``model.log_joint``), every particle draws its own cell from its group's
-    row with its own uniform (the same draws as the per-particle :func:`gibbs_site`), and the
-    new groups are the distinct (group, cell) pairs; a group keeps its statistics exactly when
-    it draws its old cell, otherwise it gets ``model.assign`` of the new cell. The groups grow
-    as copies part, at most to R; the R particles' tensors are gathered once at the end.
+    particles are grouped by history (the state's lineages when it has them), each group's
+    conditional q̃ [U, L, K] is computed once (``model.remove``, ``model.log_joint``), every
+    particle draws its own cell from its group's row with its own uniform (the same draws as
+    the per-particle :func:`gibbs_site`), and the new groups are the distinct (group, cell)
+    pairs; a group keeps its statistics exactly when it draws its old cell, otherwise it gets
+    ``model.assign`` of the new cell. The groups grow as copies part, at most to R; the R
+    particles' tensors are gathered once at the end.
     """
     if state.history is None:
         raise ValueError("rejuvenation needs every particle's own history (History)")
@@ -169,8 +171,11 @@ def rejuvenate(
     if n == 0 or (sweeps == 0 and split_merge == 0):
         return state
     sites = torch.tensor(window_sites(n, window, generator), dtype=torch.long)
-    history = torch.cat([state.history.concepts, state.history.positions], 1)
-    group, first = unique_rows(history.to(torch.float64))  # [R] group, [U] representative
+    if state.lineages is not None:  # the filter's record: the same groups, no comparison
+        group, first = state.lineages.inverse, state.lineages.first
+    else:
+        history = torch.cat([state.history.concepts, state.history.positions], 1)
+        group, first = unique_rows(history.to(torch.float64))  # [R] group, [U] representative
     concepts, positions = state.history.concepts[first], state.history.positions[first]
     n_ci, stats = state.n_ci[first], _rows(state.stats, first)
     cells = model.L * model.K
@@ -198,13 +203,15 @@ def rejuvenate(
             concepts[:, m], positions[:, m] = new_c, new_i
     concepts, positions = concepts[group], positions[group]
     n_ci, stats = n_ci[group], _rows(stats, group)
+    lineages: Lineages | None = Lineages(group, first_rows(group))  # the groups, still exact
     if split_merge and n >= 2:  # per particle: copies of a history propose independently
         sampler = GibbsSampler.on_rows(model, log, concepts, positions, n_ci, stats, generator)
         for j in range(split_merge):
             sampler.split_merge(KINDS[(first_kind + j) % len(KINDS)])
         concepts, positions = sampler.concepts, sampler.positions
         n_ci, stats = sampler.n_ci, sampler.stats
-    return ParticleState(
+        lineages = None  # copies may have parted
+    result = ParticleState(
         n_ci=n_ci,
         stats=stats,
         log_weights=state.log_weights,
@@ -212,6 +219,9 @@ def rejuvenate(
         genealogy=state.genealogy,
         history=History(concepts, positions),
     )
+    if lineages is None:
+        return result
+    return replace(result, lineage_record=lineages.describing(result))
 
 
 def _rows(stats: Mapping[str, Stats], index: Tensor) -> dict[str, Stats]:
