@@ -7,8 +7,9 @@ Each row: the median over ``--repeats`` updates of the time of one update (sampl
 weighting and multinomial resampling of all particles), on the CPU and, when present, CUDA;
 ``--dtype`` adds a row per precision (default: float64 on the CPU, float32 on CUDA).
 ``--compile`` adds rows with the model's ``sample_assignment`` (Eq. qn and the draw of
-(C_n, i_n), about half of an update) through ``torch.compile``, its compile time apart; where
-no compiler works the row says so.
+(C_n, i_n), about half of an update) through ``torch.compile`` with dynamic shapes (the number
+of the filter's lineages changes from step to step), its compile time apart; where no compiler
+works the row says so.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def row(args, device: torch.device, dtype: torch.dtype, R: int, compiled: bool) 
         eager = pf.model.sample_assignment
         start = time.perf_counter()
         try:
-            pf.model.sample_assignment = torch.compile(eager, dynamic=False)
+            pf.model.sample_assignment = torch.compile(eager, dynamic=True)
             state, encoded = pf.state, {k: v[None] for k, v in pf.encode(obs).items()}
             drawn = [
                 draw(state.n_ci, state.stats, encoded, torch.Generator(device).manual_seed(0))
