@@ -167,7 +167,7 @@ class BagOfWords(Component):
         is 0 (no word known yet, ``G = 0``: every bag is empty and contributes 0)."""
         norm = total + self.vocabulary_size * self.beta
         log_norm = torch.xlogy(torch.ones((), dtype=norm.dtype, device=norm.device), norm)
-        return torch.where(norm > 0, log_norm, torch.zeros_like(log_norm))
+        return torch.where(norm == 0, torch.zeros_like(log_norm), log_norm)
 
     @staticmethod
     def _log_rising(base: Tensor, length: Tensor) -> Tensor:
@@ -271,11 +271,12 @@ def _draw_from_rows(weights: Tensor, rows: Tensor, num: int, generator: torch.Ge
     The inverse CDF of every row used, normalised to end at 1 and shifted by the row's rank
     ``q`` among the rows used, is one non-decreasing sequence (row ``q`` spans ``(q, q + 1]``),
     so one ``searchsorted`` of ``q + u`` (``u`` uniform in [0, 1)) draws every word: the law of
-    ``torch.multinomial`` with replacement, up to rounding at the bin edges (``q + F`` is
-    rounded on a grid of ``(q + 1) · 2⁻⁵²``).
+    ``torch.multinomial`` with replacement, up to rounding at the bin edges. The search runs in
+    float64 whatever the weights' dtype (``q + F`` is rounded on a grid of ``(q + 1) · 2⁻⁵²``;
+    in float32 that grid, ``(q + 1) · 2⁻²³``, would be coarser than the bins of 10⁴ rows).
     """
     used, rank = torch.unique(rows, return_inverse=True)
-    cdf = weights[used].cumsum(-1)
+    cdf = weights[used].to(torch.float64).cumsum(-1)
     cdf = cdf / cdf[:, -1:]
     G = cdf.shape[-1]
     shift = rank.unsqueeze(-1).to(cdf.dtype)  # [N, 1]

@@ -20,7 +20,7 @@ import torch
 
 from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.engine.factory import paper_model
-from spcoae_torch.models import VisionFeatures
+from spcoae_torch.models import GaussianPosition, VisionFeatures
 from spcoae_torch.models.base import unique_rows
 from spcoae_torch.planners.distinct import distinct_particles
 from spcoae_torch.records.evaluation import predictive_assignments
@@ -31,7 +31,8 @@ CENTRES = torch.tensor([[0.0, 0.0], [3.0, 0.0], [0.0, 3.0], [3.0, 3.0], [6.0, 1.
 
 def observations(steps: int, seed: int, vision: bool = False) -> list[dict]:
     """Five places, three words (two places share one), a step without words every fifth,
-    with ``vision`` a small image profile per place."""
+    with ``vision`` a small image profile per place and a 3-D feature per place (a Student-t
+    of D > 2, the sentence embedding's kind)."""
     g = torch.Generator().manual_seed(seed)
     out = []
     for n in range(steps):
@@ -45,19 +46,28 @@ def observations(steps: int, seed: int, vision: bool = False) -> list[dict]:
             image[place] = 1.0 + torch.rand((), generator=g, dtype=F64)
             image[5] = 0.5
             observation["vision"] = (image / image.sum()).tolist()
+            feature = torch.tensor([place, -place, 0.5 * place], dtype=F64)
+            observation["feature"] = (
+                feature + 0.3 * torch.randn(3, generator=g, dtype=F64)
+            ).tolist()
         out.append(observation)
     return out
 
 
 def make_filter(seed: int, vision: bool, **options) -> ParticleFilter:
-    extra = [VisionFeatures(num_classes=6)] if vision else []
+    feature = GaussianPosition(
+        (0.0, 0.0, 0.0), 0.01, torch.eye(3).tolist(), 5.0, name="feature", attach="C"
+    )
+    extra = [VisionFeatures(num_classes=6), feature] if vision else []
     return ParticleFilter(paper_model(extra=extra), 300, seed=seed, **options)
 
 
 SETTINGS = [
     pytest.param({}, False, id="resample every step"),
     pytest.param({"ess_threshold": 0.5}, False, id="ESS threshold"),
-    pytest.param({"resampling": "systematic"}, True, id="systematic, with vision"),
+    pytest.param({"resampling": "systematic"}, True, id="systematic, vision and a 3-D feature"),
+    pytest.param({"resampling": "stratified"}, False, id="stratified"),
+    pytest.param({"resampling": "residual", "ess_threshold": 0.8}, True, id="residual, vision"),
 ]
 
 

@@ -26,7 +26,13 @@ from torch import Tensor
 
 from spcoae_torch.engine.model import Encoded, SpatialConceptModel
 from spcoae_torch.engine.observation_log import ObservationLog
-from spcoae_torch.engine.particles import History, Lineages, ParticleState, stats_rows
+from spcoae_torch.engine.particles import (
+    History,
+    Lineages,
+    ParticleState,
+    effective_sample_size,
+    stats_rows,
+)
 from spcoae_torch.engine.rejuvenation import (
     DEFAULT_EVERY,
     DEFAULT_SPLIT_MERGE,
@@ -195,7 +201,7 @@ class ParticleFilter:
         if not torch.isfinite(log_weights).any():
             raise FloatingPointError("every particle has zero weight for this observation")
         weights = torch.softmax(log_weights, dim=0)
-        ess = float(1.0 / (weights * weights).sum())
+        ess = float(effective_sample_size(weights))
         resample = self.ess_threshold is None or ess < self.ess_threshold * self.num_particles
         ancestors = None
         if resample:

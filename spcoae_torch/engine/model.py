@@ -16,7 +16,7 @@ import torch
 from torch import Tensor
 
 from spcoae_torch.engine.concept_prior import ConceptPrior
-from spcoae_torch.engine.particles import Lineages, ParticleState
+from spcoae_torch.engine.particles import Lineages, ParticleState, stats_rows
 from spcoae_torch.models.base import Component, Stats
 from spcoae_torch.rng import inverse_cdf, inverse_cdf_remainder, shifted_exp
 
@@ -151,12 +151,10 @@ class SpatialConceptModel:
             lineages = None  # no copies: nothing to share
         rows_ci, rows_stats = n_ci, stats
         if lineages is not None:
-            first = lineages.first
-            rows_ci = n_ci.index_select(0, first)
-            rows_stats = {
-                name: {key: t.index_select(0, first) for key, t in s.items()}
-                for name, s in stats.items()
-            }
+            if n_ci.dim() != 3:
+                raise ValueError("lineages are the filter's: no batch dims before the particles")
+            rows_ci = n_ci.index_select(0, lineages.first)
+            rows_stats = stats_rows(stats, lineages.first)
         on_concept, on_position = self.side_log_predictives(rows_stats, encoded)
         if on_position is not None:
             peak = on_position.amax(-1, keepdim=True)

@@ -166,22 +166,29 @@ class Lineages:
 
     @property
     def num_lineages(self) -> int:
+        """``U``, the number of lineages."""
         return self.first.shape[0]
 
-    @staticmethod
+    @classmethod
     def after_step(
-        lineages: Lineages | None, cell: Tensor, num_cells: int, ancestors: Tensor | None
+        cls, before: Lineages | None, cell: Tensor, num_cells: int, ancestors: Tensor | None
     ) -> Lineages:
-        """The lineages once each particle has drawn its ``cell [R]`` (``C_n K + i_n``, in
-        ``[0, num_cells)``) and the particles were resampled to ``ancestors [R]`` (``None``: no
-        resampling). ``lineages=None`` (unknown, e.g. after rejuvenation's moves, which change
-        particles one at a time) counts every particle as its own lineage."""
-        if lineages is None:
+        """The lineages once each particle of lineages ``before`` has drawn its ``cell [R]``
+        (``C_n K + i_n``, in ``[0, num_cells)``) and the particles were resampled to
+        ``ancestors [R]`` (``None``: no resampling). ``before=None`` (unknown: e.g. after
+        split-merge proposals, which move particles one at a time) counts every particle as its
+        own lineage."""
+        if before is None:
             parent = torch.arange(cell.shape[0], device=cell.device)
         else:
-            parent = lineages.inverse
+            parent = before.inverse
         keys = parent * num_cells + cell
-        return Lineages.of(keys if ancestors is None else keys.index_select(0, ancestors))
+        return cls.of(keys if ancestors is None else keys.index_select(0, ancestors))
+
+
+def effective_sample_size(weights: Tensor) -> Tensor:
+    """``1 / Σ w_r²`` of normalised weights ``[R]`` (0-dim)."""
+    return 1.0 / (weights * weights).sum()
 
 
 def stats_rows(stats: Mapping[str, Stats], rows: Tensor) -> dict[str, Stats]:
@@ -220,8 +227,8 @@ class ParticleState:
     @property
     def lineages(self) -> Lineages | None:
         """The recorded lineages if they describe this state's counts and statistics, else
-        ``None`` (unknown: a selection of rows, a state moved by rejuvenation, loaded from a
-        checkpoint, or made by replacing its tensors)."""
+        ``None`` (unknown: a selection of rows, a state moved by split-merge proposals, loaded
+        from a checkpoint, or made by replacing its tensors)."""
         record = self.lineage_record
         return record if record is not None and record.describe(self) else None
 
@@ -298,8 +305,7 @@ class ParticleState:
 
     def effective_sample_size(self) -> Tensor:
         """``1 / Σ w_r²`` of the normalised weights (0-dim)."""
-        w = self.normalized_weights()
-        return 1.0 / (w * w).sum()
+        return effective_sample_size(self.normalized_weights())
 
     def tensors(self) -> dict[str, Tensor]:
         """Every tensor by a flat name (for checkpoints)."""

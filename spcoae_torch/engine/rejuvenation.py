@@ -56,17 +56,15 @@ the words known now.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import torch
-from torch import Tensor
 
 from spcoae_torch.engine.gibbs import KINDS, GibbsSampler, where_rows
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.observation_log import ObservationLog
-from spcoae_torch.engine.particles import History, Lineages, ParticleState
-from spcoae_torch.models.base import Stats, first_rows, unique_rows
+from spcoae_torch.engine.particles import History, Lineages, ParticleState, stats_rows
+from spcoae_torch.models.base import first_rows, unique_rows
 from spcoae_torch.rng import categorical_cdf, shifted_exp
 
 #: The defaults of ``--rejuvenate-window``, ``--rejuvenate-every`` and
@@ -177,7 +175,7 @@ def rejuvenate(
         history = torch.cat([state.history.concepts, state.history.positions], 1)
         group, first = unique_rows(history.to(torch.float64))  # [R] group, [U] representative
     concepts, positions = state.history.concepts[first], state.history.positions[first]
-    n_ci, stats = state.n_ci[first], _rows(state.stats, first)
+    n_ci, stats = state.n_ci[first], stats_rows(state.stats, first)
     cells = model.L * model.K
     for _ in range(sweeps):
         shuffle = torch.randperm(len(sites), generator=generator, device=generator.device)
@@ -191,7 +189,8 @@ def rejuvenate(
             pairs, group = torch.unique(group * cells + choice, return_inverse=True)
             parent, cell = pairs // cells, pairs % cells
             new_c, new_i = cell // model.K, cell % model.K
-            n_ci, moved = model.assign(out_ci[parent], _rows(out_stats, parent), x, new_c, new_i)
+            parents = stats_rows(out_stats, parent)
+            n_ci, moved = model.assign(out_ci[parent], parents, x, new_c, new_i)
             before, stats = stats, {}
             for c in model.components:
                 stats[c.name] = moved[c.name]
@@ -202,15 +201,16 @@ def rejuvenate(
             concepts, positions = concepts[parent].clone(), positions[parent].clone()
             concepts[:, m], positions[:, m] = new_c, new_i
     concepts, positions = concepts[group], positions[group]
-    n_ci, stats = n_ci[group], _rows(stats, group)
-    lineages: Lineages | None = Lineages(group, first_rows(group))  # the groups, still exact
+    n_ci, stats = n_ci[group], stats_rows(stats, group)
+    lineages: Lineages | None = None  # after split-merge: copies may have parted
     if split_merge and n >= 2:  # per particle: copies of a history propose independently
         sampler = GibbsSampler.on_rows(model, log, concepts, positions, n_ci, stats, generator)
         for j in range(split_merge):
             sampler.split_merge(KINDS[(first_kind + j) % len(KINDS)])
         concepts, positions = sampler.concepts, sampler.positions
         n_ci, stats = sampler.n_ci, sampler.stats
-        lineages = None  # copies may have parted
+    else:
+        lineages = Lineages(group, first_rows(group))  # the groups: still exact
     result = ParticleState(
         n_ci=n_ci,
         stats=stats,
@@ -222,8 +222,3 @@ def rejuvenate(
     if lineages is None:
         return result
     return replace(result, lineage_record=lineages.describing(result))
-
-
-def _rows(stats: Mapping[str, Stats], index: Tensor) -> dict[str, Stats]:
-    """Every component's statistics at rows ``index`` (particles or groups)."""
-    return {name: {key: t[index] for key, t in s.items()} for name, s in stats.items()}

@@ -35,7 +35,7 @@ def test_every_slot_s_words_follow_its_posterior_mean(length):
     words = bag(COUNTS, length)
     draws = 6000
     # rows (r, l) = (0, 1), (1, 0), (1, 1): a row's place among those drawn is not its index
-    slot = torch.tensor([[1, 0], [1, 1]]).repeat(draws, 1)  # [*B = 2 draws, R]
+    slot = torch.tensor([[1, 0], [1, 1]]).repeat(draws, 1)  # [*B = 2 · draws, R]
     generator = torch.Generator().manual_seed(0)
     sample = words.sample({"counts": COUNTS}, slot, generator)  # [3 draws, R, G]
     assert sample.shape == (2 * draws, 2, 6)
@@ -47,6 +47,21 @@ def test_every_slot_s_words_follow_its_posterior_mean(length):
         mean = (COUNTS[r, l] + 0.1) / (COUNTS[r, l] + 0.1).sum()
         p_values.append(st.chisquare(observed.numpy(), mean.numpy() * observed.sum().item())[1])
     assert min(p_values) > 1e-4, p_values
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_the_words_of_many_rows_follow_their_law_in_either_precision(dtype):
+    """2·10⁴ rows drawn in one call (the planners draw from that many): the rank-shifted CDF
+    of the last rows must resolve bins of 1/250, which a float32 search cannot (its grid is
+    2·10⁴ · 2⁻²³ ≈ 2.4e-3 there), so the search runs in float64."""
+    G, R, L = 250, 2000, 10
+    counts = torch.zeros(R, L, G, dtype=dtype)  # every row uniform over the G words
+    words = bag(counts, 4)
+    slot = torch.arange(L).unsqueeze(-1).expand(L, R)  # [*B = L, R]: all R L rows used once
+    sample = words.sample({"counts": counts}, slot, torch.Generator().manual_seed(3))
+    assert sample.dtype == dtype and sample.shape == (L, R, G)
+    late = sample[:, R // 2 :].sum((0, 1)).double()  # the rows of high rank
+    assert st.chisquare(late.numpy())[1] > 1e-4
 
 
 def test_the_per_slot_normaliser_is_xlogy_to_the_bit():
