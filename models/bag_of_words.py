@@ -223,12 +223,12 @@ class BagOfWords(Component):
         counts = a.new_zeros(N, G)
         if longest == 0:  # no draw asked, or only empty utterances heard: every bag is empty
             return counts.reshape(*batch, R, G)
-        if self.predictive == "paper" and longest == 1:  # one word: torch's exponential race
-            alpha = a.reshape(R * L, G)[rows]  # [N, G]
-            words = torch.multinomial(alpha, 1, replacement=True, generator=generator)
-            counts.scatter_add_(-1, words, (lengths > 0).to(counts.dtype))
-        elif self.predictive == "paper":  # words i.i.d. from the posterior mean
-            words = _draw_from_rows(a.reshape(R * L, G), rows, longest, generator)
+        if self.predictive == "paper":  # words i.i.d. from the posterior mean
+            if longest == 1:  # torch's one-sample path (an exponential race): its draws as before
+                alpha = a.reshape(R * L, G)[rows]  # [N, G]
+                words = torch.multinomial(alpha, 1, replacement=True, generator=generator)
+            else:
+                words = _draw_from_rows(a.reshape(R * L, G), rows, longest, generator)
             spoken = torch.arange(longest, device=a.device) < lengths
             counts.scatter_add_(-1, words, spoken.to(counts.dtype))
         else:  # Polya urn: each word drawn joins the counts

@@ -72,7 +72,10 @@ def distinct_particles(
     ``equal_weights=True`` also keeps particles of different weights apart (what a sampler
     that draws ``copies · J`` pseudo-observations of a group needs).
     """
-    copy_of, exact = _exact_copies(state, weights, equal_weights)
+    copies_of = _exact_copies(state, weights, equal_weights)
+    exact, exact_weights = state, weights
+    if copies_of is not None:
+        exact, exact_weights = state.select(copies_of[1]), weights[copies_of[1]]
     n = exact.n_ci
     ids = {c.name: c.unique_slots(exact.stats[c.name])[1] for c in model.components}
     rows = _label_order([ids[c.name] for c in model.components if c.attach == "C"], n.sum(-1))
@@ -85,11 +88,10 @@ def distinct_particles(
         order = rows if c.attach == "C" else cols
         keys.append(ids[c.name].gather(1, order).to(n.dtype))
     if equal_weights:
-        exact_weights = weights if copy_of is None else weights[first_rows(copy_of)]
         keys.append(exact_weights.to(n.dtype).unsqueeze(1))
     inverse = unique_rows(torch.cat(keys, 1))[0]
-    if copy_of is not None:
-        inverse = inverse.index_select(0, copy_of)
+    if copies_of is not None:
+        inverse = inverse.index_select(0, copies_of[0])
     first = first_rows(inverse)
     D = first.shape[0]
     summed = torch.zeros(D, device=weights.device, dtype=weights.dtype)
@@ -101,17 +103,17 @@ def distinct_particles(
 
 def _exact_copies(
     state: ParticleState, weights: Tensor, equal_weights: bool
-) -> tuple[Tensor | None, ParticleState]:
-    """``(copy_of [R], exact [E])``: the groups of particles equal to the bit, found among the
-    state's lineages (:meth:`ParticleState.distinct_rows`), and one particle of each; ``(None,
-    state)`` when the state has no lineages, or when ``equal_weights`` and two copies have
+) -> tuple[Tensor, Tensor] | None:
+    """``(copy_of [R], first [E])``: the groups of particles equal to the bit, found among the
+    state's lineages (:meth:`ParticleState.distinct_rows`), and the first particle of each;
+    ``None`` when the state has no lineages, or when ``equal_weights`` and two copies have
     different weights (then every particle is compared)."""
     if state.lineages is None:
-        return None, state
+        return None
     copy_of, first = state.distinct_rows()
     if equal_weights and not torch.equal(weights, weights[first][copy_of]):
-        return None, state
-    return copy_of, state.select(first)
+        return None
+    return copy_of, first
 
 
 def _label_order(ids: list[Tensor], counts: Tensor) -> Tensor:

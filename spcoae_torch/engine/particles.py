@@ -143,7 +143,7 @@ class Lineages:
         """These lineages, recorded as those of ``state``'s counts and statistics."""
         return Lineages(self.inverse, self.first, state.particle_tensors())
 
-    def describe(self, state: ParticleState) -> bool:
+    def describes(self, state: ParticleState) -> bool:
         """Whether these are the lineages of ``state``'s tensors (the same objects)."""
         current = state.particle_tensors()
         return len(current) == len(self.tensors) and all(
@@ -230,7 +230,7 @@ class ParticleState:
         ``None`` (unknown: a selection of rows, a state moved by split-merge proposals, loaded
         from a checkpoint, or made by replacing its tensors)."""
         record = self.lineage_record
-        return record if record is not None and record.describe(self) else None
+        return record if record is not None and record.describes(self) else None
 
     def particle_tensors(self) -> tuple[Tensor, ...]:
         """The counts and every component's statistics, in a fixed order: ``[R, ...]`` each."""

@@ -189,8 +189,8 @@ def rejuvenate(
             pairs, group = torch.unique(group * cells + choice, return_inverse=True)
             parent, cell = pairs // cells, pairs % cells
             new_c, new_i = cell // model.K, cell % model.K
-            parents = stats_rows(out_stats, parent)
-            n_ci, moved = model.assign(out_ci[parent], parents, x, new_c, new_i)
+            parent_stats = stats_rows(out_stats, parent)
+            n_ci, moved = model.assign(out_ci[parent], parent_stats, x, new_c, new_i)
             before, stats = stats, {}
             for c in model.components:
                 stats[c.name] = moved[c.name]
