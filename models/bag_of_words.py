@@ -142,29 +142,30 @@ class BagOfWords(Component):
         counts, x = self._pad(stats["counts"]), self._pad(x)
         G = self.vocabulary_size
         total = counts.sum(-1)  # [R, L]
-        words = x.sum(-1)  # [*B, R|1]
         if self.predictive == "paper":
             if x.dim() == 2 and x.shape[0] == 1:  # one bag for all particles (the filter)
                 heard = x[0].nonzero().squeeze(-1)  # only the words of the bag: [G_S]
                 dot = torch.log(counts[..., heard] + self.beta) @ x[0, heard]  # [R, L]
-                return dot - torch.xlogy(words.unsqueeze(-1), total + G * self.beta)
-            log_phi = torch.log(counts + self.beta)  # [R, L, G]
+                return dot - torch.xlogy(x[0].sum(-1), total + G * self.beta)
+            # many bags (the planners' pseudo-utterances): Σ_g S_g log W_lg, one product with
+            # the table of log W (the normaliser taken once per slot, not per bag and slot)
+            log_w = torch.log(counts + self.beta) - self._log_normaliser(total).unsqueeze(-1)
             if x.shape[-2] == 1:
-                dot = torch.einsum("...g,rlg->...rl", x.squeeze(-2), log_phi)
-            else:
-                dot = torch.einsum("...rg,rlg->...rl", x, log_phi)
-            return dot - words.unsqueeze(-1) * self._log_normaliser(total)
+                return torch.einsum("...g,rlg->...rl", x.squeeze(-2), log_w)
+            return torch.einsum("...rg,rlg->...rl", x, log_w)
+        words = x.sum(-1)  # [*B, R|1]
         a = counts + self.beta
         xl = x.unsqueeze(-2)  # [*B, R|1, 1, G]
         numerator = (torch.lgamma(a + xl) - torch.lgamma(a)).sum(-1)
         return numerator - self._log_rising(total + G * self.beta, words.unsqueeze(-1))
 
     def _log_normaliser(self, total: Tensor) -> Tensor:
-        """``log(t_l + G β)`` per slot, ``[R, L]``, for the plug-in product's ``|S| log(t_l +
-        G β)``: the same floats as ``torch.xlogy(|S|, t_l + G β)`` once multiplied by ``|S|``
-        (``xlogy`` is ``x · log(y)`` with the scalar ``log``, not the vectorised one of
-        ``torch.log``), computed per slot rather than per (bag, slot); 0 where the normaliser
-        is 0 (no word known yet, ``G = 0``: every bag is empty and contributes 0)."""
+        """``log(t_l + G β)`` per slot, ``[R, L]``, the normaliser of the plug-in product's
+        ``log W_lg = log(t_lg + β) − log(t_l + G β)`` (Appendix A.4), computed per slot rather
+        than per (bag, slot), by ``torch.xlogy(1, ·)`` (``xlogy`` is ``x · log(y)`` with the
+        scalar ``log``, not the vectorised one of ``torch.log``: the same floats as the
+        filter's ``xlogy(|S|, t_l + G β)`` for one word); 0 where the normaliser is 0 (no word
+        known yet, ``G = 0``: every bag is empty and contributes 0)."""
         norm = total + self.vocabulary_size * self.beta
         log_norm = torch.xlogy(torch.ones((), dtype=norm.dtype, device=norm.device), norm)
         return torch.where(norm == 0, torch.zeros_like(log_norm), log_norm)

@@ -1,8 +1,8 @@
 """The paper predictive's pseudo-utterances (``BagOfWords.sample``) against the multinomial
 law they must follow, per (particle, slot), tested with scipy's chi-square: words of four
 (particle, slot) rows drawn in one call (one inverse CDF over all of them), batch dims in
-front, one word and several; and the per-slot log normaliser of the plug-in product equals
-``torch.xlogy`` of every (bag, slot) to the bit."""
+front, one word and several; and the plug-in product of many bags against the posterior mean
+``W`` of every slot (its per-slot normaliser ``xlogy`` to the bit)."""
 
 from __future__ import annotations
 
@@ -64,15 +64,18 @@ def test_the_words_of_many_rows_follow_their_law_in_either_precision(dtype):
     assert st.chisquare(late.numpy())[1] > 1e-4
 
 
-def test_the_per_slot_normaliser_is_xlogy_to_the_bit():
+def test_many_bags_score_the_plug_in_product_with_a_per_slot_normaliser():
+    """The planners' path (many bags against every slot): ``Σ_g S_g log W_lg`` with the
+    posterior mean ``W`` (Appendix A.4, ``posterior_mean``), over 10⁵ slots and bags of up to
+    15 words; the normaliser per slot is ``xlogy(1, t_l + G β)`` to the bit (the filter's
+    one-bag path, ``xlogy(|S|, ·)``, takes the same log)."""
     words = bag(COUNTS, 4)
     generator = torch.Generator().manual_seed(2)
     x = torch.randint(0, 4, (8, 1, 6), generator=generator).to(F64)  # [N, 1, G] bags
-    # 10⁵ slots: torch.log (vectorised) differs from xlogy's scalar log in ~2 of 10⁴ values
     counts = torch.rand(1000, 100, 6, generator=generator, dtype=F64) * 30
-    got = words.log_predictive({"counts": counts}, x)
-    log_phi = torch.log(counts + 0.1)
-    dot = torch.einsum("...g,rlg->...rl", x.squeeze(-2), log_phi)
+    got = words.log_predictive({"counts": counts}, x)  # [N, R, L]
+    W = words.posterior_mean({"counts": counts})["W"]  # [R, L, G]
+    want = torch.xlogy(x.unsqueeze(-2), W).sum(-1)  # Σ_g S_g log W_lg: [N, R, L]
+    torch.testing.assert_close(got, want, rtol=1e-13, atol=1e-12)
     total = counts.sum(-1) + 6 * 0.1
-    want = dot - torch.xlogy(x.sum(-1).unsqueeze(-1), total)
-    assert torch.equal(got, want)
+    assert torch.equal(words._log_normaliser(counts.sum(-1)), torch.xlogy(1.0, total))
