@@ -57,14 +57,23 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
 - ``mode="exact"`` (a finite support of ``V`` values for the sampled modalities: the
   vocabulary, ``V = G``, for one-word utterances) sums over ``s_a`` and ``s_t``:
   ``P[a, t, s_a, s_t] = Σ_n μ_n p(s_a | m*_n) [Q_n(t, s_t) + π'_{n,t}[m*] p(s_t | m*_n ∪ s_a)]``
-  with ``Q_n(t, s_t) = Σ_{m≠m*} π'_{n,t}[m] p(s_t | m)`` (all units less the own one:
-  probabilities, so the rounding is absolute, about 1e-16). Cost
-  ``O(D (L K)² + A D L K + N T (L + K) + N T M V + A U T V²)`` for ``N <= A D L K`` kept triples,
-  ``T`` targets and ``U`` distinct units (the cell posteriors and the prior's change per
-  cell, the ``G`` of every triple and target, ``Q``, then the joint summed per candidate and
-  own unit, since ``p(s_a | m*)`` and the updated pair depend on a triple only through
-  ``m*``); memory ``O(N_c T max(M, V) + A_c U T V + A_c T V²)`` per chunk of candidates,
-  chunked to ``max_elements`` (the target tables ``[T, D, L, K]`` are held whole).
+  with ``Q_n(t, s_t) = Σ_{m≠m*} π'_{n,t}[m] p(s_t | m)``. ``G[m]`` for ``m ≠ m*`` (the first
+  line above) depends on a triple only through its *key* ``(a, d, o*)``, since the prior's
+  change in the column ``o*`` off the row ``m*`` is the same for every ``m*`` (checked), so
+  the weights ``exp(G[m ≠ m*])`` and their sums over the units, ``Σ_m`` and ``Σ_m ·
+  p(s_t | m)``, are taken once per key and each triple takes its own unit out of them and
+  puts ``G[m*]`` in (absolute rounding about 1e-16 times the ratio of the key's sum to the
+  triple's normaliser; where that ratio exceeds 10⁴, or ``G[m*]`` exceeds the key's weights
+  by more than ``exp`` can hold, the triple's softmax is used instead,
+  :meth:`EPIGProblem._other_units`). Cost
+  ``O(D (L K)² + A D L K + N_k T (L + K) + N_k T M V + N T V + A U T V²)`` for
+  ``N <= A D L K`` kept triples with ``N_k <= N`` keys (13 399 keys for 38 925 triples on
+  benchmarks/decision.py's state), ``T`` targets and ``U`` distinct units (the cell
+  posteriors and the prior's change per cell, the ``G`` and the sums of every key, ``Q`` of
+  every triple, then the joint summed per candidate and own unit, since ``p(s_a | m*)`` and
+  the updated pair depend on a triple only through ``m*``); memory ``O(N_c T max(M, V) +
+  A_c U T V + A_c T V²)`` per chunk of candidates, chunked to ``max_elements`` (the target
+  tables ``[T, D, L, K]`` are held whole).
 - ``mode="sample"`` (multiword sentences, no finite support): for every candidate, ``J`` draws
   per distinct particle (weight ``w_r / J``) of the cell and ``S_a ~ p_r(·, · | x_a)``
   (through ``Component.sample``), one target ``t`` drawn uniformly, and
@@ -86,13 +95,14 @@ all hang from one index (``C``, as the words, or ``i``): ``ValueError`` otherwis
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Component, Stats
+from spcoae_torch.models.base import Component, Stats, first_rows
 from spcoae_torch.planners.base import (
     MAX_ELEMENTS,
     Planner,
@@ -270,11 +280,20 @@ class Triples:
     """The kept (candidate, particle, cell) triples of a chunk of candidates, grouped by
     candidate.
 
+    The target's log unit weights after the update, ``G[m]`` (module docstring), depend on the
+    triple through its candidate, particle and other index ``(a, d, o*)`` for every unit but
+    the own one ``m*``: they are kept once per such *key* (``H``), and the own unit's weight
+    once per triple (``own``); :meth:`logits` puts them together.
+
     Attributes:
         a, d, m, o: ``[N]`` the candidate (within the chunk), particle, unit and other index.
         log_mass: ``[N]`` ``log μ_n``, renormalised over each candidate's kept triples.
-        G: ``[N, T, M]`` the target's log unit weights after the update (module docstring).
+        key: ``[N]`` the key ``(a, d, o*)`` of each triple, in ``[0, K)``.
+        H: ``[K, T, M]`` ``G[m]`` for ``m ≠ m*`` of every key (the formula of ``m ≠ m*`` at
+            every ``m``).
+        own: ``[N, T]`` ``G[m*]`` of every triple.
         units: ``[N, M]`` the distinct unit of each of the particle's units.
+        key_units: ``[K, M]`` the same per key.
     """
 
     a: Tensor
@@ -282,8 +301,18 @@ class Triples:
     m: Tensor
     o: Tensor
     log_mass: Tensor
-    G: Tensor
+    key: Tensor
+    H: Tensor
+    own: Tensor
     units: Tensor
+    key_units: Tensor
+
+    def logits(self, n: Tensor, target: Tensor) -> Tensor:
+        """``G[n, target]``, the target's log unit weights after the update: ``[*B, M]`` for
+        triple indices ``n`` and targets ``target`` (broadcast together to ``[*B]``)."""
+        n, target = torch.broadcast_tensors(n, target)
+        G = self.H[self.key[n], target]  # [*B, M]
+        return G.scatter(-1, self.m[n].unsqueeze(-1), self.own[n, target].unsqueeze(-1))
 
     def padded(self, values: Tensor, size: int) -> Tensor:
         """``values [N, *rest]`` as ``[size, n_max, *rest]`` per candidate (zeros after)."""
@@ -322,6 +351,7 @@ class EPIGProblem:
         self.D, self.M, self.O = self.state.num_particles, self.units.M, self.units.O
         self.T = next(iter(targets.values())).shape[0]
         self.kappa = self._prior_change()  # [D, M O, M, O]
+        self.kappa_column = self._column_change()  # [D, O, M]
         lam_t = self._log_terms(targets)  # Λ_t: [T, D, M, O]
         self.lam_by_o = lam_t.permute(1, 3, 0, 2).contiguous()  # [D, O, T, M]
         self.lam_by_m = lam_t.permute(1, 2, 0, 3).contiguous()  # [D, M, T, O]
@@ -356,13 +386,34 @@ class EPIGProblem:
             off = torch.where(cross, torch.nan, change)
             constant = off.flatten(2).nanmean(-1)  # [D, C]
             spread = (off - constant[..., None, None]).abs().nan_to_num(nan=0.0).amax()
-            if float(spread) > 1e-9 * (1 + float(constant.abs().max())):
+            if float(spread) > _tolerance(change) * (1 + float(constant.abs().max())):
                 raise ValueError(
                     "EPIG's update assumes the prior over (C, i) changes only in the row and "
                     "column of the new cell (up to a constant); this prior does not"
                 )
             change = change - constant[..., None, None]
         return torch.where(cross, change, torch.zeros_like(change))
+
+    def _column_change(self) -> Tensor:
+        """``κ[d, (m*, o*), m, o*]`` for ``m ≠ m*``: the prior's change in the new cell's
+        column off its row, ``[D, O*, M]``. It must not depend on ``m*`` (true of the paper's
+        prior, where the new cell changes the counts of its concept: on the units of ``C`` the
+        column off the row does not change, on those of ``i`` it changes by the concept's
+        normaliser alike for every ``k``), so that ``G[m]``, ``m ≠ m*``, is the same for every
+        ``m*`` (:class:`Triples`); ``ValueError`` otherwise."""
+        M, O = self.M, self.O
+        m = torch.arange(M, device=self.kappa.device)
+        o = torch.arange(O, device=self.kappa.device)
+        column = self.kappa[:, ((m + 1) % M)[None, :] * O + o[:, None], m[None, :], o[:, None]]
+        every = self.kappa[:, m[:, None, None] * O + o[None, :, None], m, o[None, :, None]]
+        other = m[:, None, None] != m[None, None, :]  # [M*, 1, M]: the unit is not m*
+        spread = torch.where(other, (every - column[:, None]).abs(), 0.0).amax() if M > 1 else 0
+        if float(spread) > _tolerance(self.kappa) * (1 + float(self.kappa.abs().max())):
+            raise ValueError(
+                "EPIG's update assumes the prior's change in the new cell's column, off its "
+                "row, is the same for every unit of the cell; this prior's is not"
+            )
+        return column
 
     def _leave_one_out(self, lam: Tensor) -> Tensor:
         """``LSE_{o ≠ o*} lam[..., m, o]`` for every ``o*``: ``[..., M, O]`` -> ``[..., M, O]``."""
@@ -415,8 +466,8 @@ class EPIGProblem:
 
     def _prepare_pairs(self, used: Tensor) -> None:
         """The target terms of every (particle, cell) pair that some candidate keeps (``used
-        [D, M O]``), which do not depend on the candidate: ``pair_col [P, T, M]`` =
-        ``Λ_t[m, o*] + κ[m, o*]`` and ``pair_row [P, T]`` = ``LSE_{o≠o*} (Λ_t[m*, o] +
+        [D, M O]``), which do not depend on the candidate: ``pair_star [P, T]`` =
+        ``Λ_t[m*, o*] + κ[m*, o*]`` and ``pair_row [P, T]`` = ``LSE_{o≠o*} (Λ_t[m*, o] +
         κ[m*, o])``; ``pair_index [D, M O]`` (−1 where unused)."""
         d, c = used.nonzero(as_tuple=True)
         P = d.shape[0]
@@ -425,7 +476,7 @@ class EPIGProblem:
         m, o = c // self.O, c % self.O
         kappa = self.kappa[d, c]  # [P, M, O]
         rows = torch.arange(P, device=used.device)
-        self.pair_col = self.lam_by_o[d, o] + kappa.transpose(1, 2)[rows, o][:, None]
+        self.pair_star = self.lam_by_o[d, o, :, m] + kappa[rows, m, o][:, None]
         row = self.lam_by_m[d, m] + kappa[rows, m][:, None]  # [P, T, O]
         other = torch.arange(self.O, device=used.device)[None, None, :] != o[:, None, None]
         self.pair_row = torch.logsumexp(row.masked_fill(~other, -torch.inf), -1)
@@ -453,7 +504,8 @@ class EPIGProblem:
         return merged.log()
 
     def triples(self, a0: int, a1: int, log_post: Tensor, kept: Tensor) -> Triples:
-        """The kept triples of candidates ``a0:a1`` with their target unit weights ``G``."""
+        """The kept triples of candidates ``a0:a1`` with their target unit weights (``G`` per
+        key and the own unit's per triple, :class:`Triples`)."""
         O = self.O
         a, d, c = kept.nonzero(as_tuple=True)
         mass = log_post[a, d, c] + self.weights.log()[d]
@@ -464,18 +516,21 @@ class EPIGProblem:
         log_mass = mass - (total.log()[a] + shift)
         m, o = c // O, c % O
         chunk = {name: x[a0:a1] for name, x in self.inputs.candidates.items()}
-        pair = self.pair_index[d, c]
-        col = self.pair_col[pair]  # Λ_t[m, o*] + κ[m, o*]: [N, T, M]
+        # G[m ≠ m*] once per key (a, d, o*): the column o* with the given modalities' ΔO
+        _, key = torch.unique((a * self.D + d) * O + o, return_inverse=True)
+        first = first_rows(key)
+        ka, kd, ko = a[first], d[first], o[first]
+        delta_o = torch.zeros(first.shape[0], self.T, dtype=mass.dtype, device=mass.device)
         for change, inverse in self._given_change(chunk, "o"):
-            col = col + change.permute(1, 2, 0)[a, inverse[d, o]].unsqueeze(-1)  # + ΔO
-        G = torch.logaddexp(self.rest_by_o[d, o], col)  # [N, T, M]
-        m_index = m[:, None, None].expand(-1, self.T, 1)
-        own = torch.logaddexp(self.pair_row[pair], col.gather(-1, m_index)[..., 0])
+            delta_o = delta_o + change.permute(1, 2, 0)[ka, inverse[kd, ko]]  # ΔO: [K, T]
+        col = self.lam_by_o[kd, ko] + self.kappa_column[kd, ko].unsqueeze(1)  # Λ_t + κ
+        H = torch.logaddexp(self.rest_by_o[kd, ko], col + delta_o.unsqueeze(-1))  # [K, T, M]
+        pair = self.pair_index[d, c]
+        own = torch.logaddexp(self.pair_row[pair], self.pair_star[pair] + delta_o[key])
         for change, inverse in self._given_change(chunk, "m"):
-            own = own + change.permute(1, 2, 0)[a, inverse[d, m]]  # + ΔU
-        G = G.scatter_(-1, m_index, own.unsqueeze(-1))
+            own = own + change.permute(1, 2, 0)[a, inverse[d, m]]  # + ΔU: [N, T]
         units = self.tables.unit_inverse[d]  # [N, M]
-        return Triples(a, d, m, o, log_mass, G, units)
+        return Triples(a, d, m, o, log_mass, key, H, own, units, units[first])
 
     # -- the modes ---------------------------------------------------------------------------------
     def exact(self, values: dict[str, Tensor], V: int) -> Tensor:
@@ -493,25 +548,64 @@ class EPIGProblem:
         for a0, a1, log_post, kept in self.chunks(**sizes):
             t = self.triples(a0, a1, log_post, kept)
             size = a1 - a0
-            pi = softmax(t.G)  # π' [N, T, M]
-            own = pi.gather(-1, t.m[:, None, None].expand(-1, T, 1))[..., 0]  # [N, T]
             u_star = t.units.gather(1, t.m[:, None])[:, 0]  # [N]
-            mass = t.log_mass.exp()[:, None]  # μ_n
-            # Q_n(t, v_t) = Σ_{m ≠ m*} π' p(v_t | m): all units, less the own one (absolute
-            # rounding ~1e-16 on probabilities; clamped at 0)
-            q = torch.bmm(pi, first.T[t.units])  # [N, T, V]
-            q = q.sub_(own[:, :, None] * first.T[u_star][:, None, :]).clamp_(min=0)
+            mass = t.log_mass.exp()  # μ_n
+            q, own = self._other_units(t, first.T, u_star, mass)  # μ_n Q_n, μ_n π'_n[m*]
             # P = Σ_n μ_n p(v_a | m*_n) [Q_n + π'_n[m*] p(v_t | m*_n ∪ v_a)], summed per
             # (candidate, own unit) first: p(v_a | m*) depends on the triple only through m*
             key = t.a * U + u_star
-            by_q = q.new_zeros(size * U, T, V).index_add_(0, key, (mass[:, :, None] * q))
-            by_own = own.new_zeros(size * U, T).index_add_(0, key, mass * own)
+            by_q = q.new_zeros(size * U, T, V).index_add_(0, key, q)
+            by_own = own.new_zeros(size * U, T).index_add_(0, key, own)
             joint = torch.matmul(by_q.reshape(size, U, T * V).transpose(1, 2), first.T)
             joint = joint.reshape(size, T, V, V).transpose(2, 3)  # [A_c, T, V_a, V_t]
             second = torch.matmul(by_own.reshape(size, U, T).transpose(1, 2), pair)
             joint = joint + second.reshape(size, T, V, V)
             out[a0:a1] = _mutual_information(joint).mean(-1)
         return out
+
+    @staticmethod
+    def _other_units(
+        t: Triples, lik: Tensor, u_star: Tensor, mass: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """``μ_n Q_n(t, v) = μ_n Σ_{m ≠ m*} π'_{n,t}[m] p(v | m)`` ``[N, T, V]`` and ``μ_n
+        π'_{n,t}[m*]`` ``[N, T]`` for the triples' masses ``mass [N]``, from the probabilities
+        ``lik [U, V]`` of every value under every distinct unit.
+
+        With ``E = exp(H − max_m H)`` of the triple's key, ``π' = E`` with ``E[m*]`` replaced
+        by ``exp(own − max_m H)``, over ``Z = Σ_m E − E[m*] + exp(own − max_m H)``, so the
+        sums over the units are taken once per key (``Σ_m E`` and ``Σ_m E p(v | m)``, a
+        batched product) and a triple only takes its own unit out (all units, less the own
+        one: absolute rounding of about ε times ``Σ_m E / Z``, ε the dtype's resolution).
+        Where taking it out loses more than a quarter of the digits (``Z < ε^¼ Σ_m E``: four
+        in float64, the own unit held almost all the weight before the update and little
+        after) or ``own`` exceeds the other units by more than half the dtype's exponent
+        range (``exp`` would overflow), those triples are computed from their softmax."""
+        T = t.own.shape[1]
+        targets = torch.arange(T, device=t.own.device)
+        info = torch.finfo(t.own.dtype)
+        digits, reach = info.eps**0.25, 0.5 * math.log(info.max)
+        peak = t.H.amax(-1, keepdim=True)  # [K, T, 1]
+        peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
+        E = (t.H - peak).exp()  # [K, T, M]
+        total = E.sum(-1)[t.key]  # Σ_m E: [N, T]
+        weighted = torch.bmm(E, lik[t.key_units])[t.key]  # Σ_m E p(v | m): [N, T, V]
+        e_star = E[t.key[:, None], targets, t.m[:, None]]  # E[m*]: [N, T]
+        lift = t.own - peak[t.key, :, 0]
+        e_own = lift.clamp(max=reach).exp()
+        Z = total - e_star + e_own
+        scale = mass[:, None] / Z  # μ_n / Z: [N, T]
+        q = weighted.addcmul_(e_star[:, :, None], lik[u_star][:, None, :], value=-1)
+        q = q.mul_(scale[:, :, None]).clamp_(min=0)
+        own = e_own * scale
+        bad = ((Z < digits * total) | (lift > reach)).any(-1).nonzero()[:, 0]
+        if bad.numel():  # from the softmax of G, as the module docstring writes it
+            pi = softmax(t.logits(bad[:, None], targets))  # π' [N_b, T, M]
+            own_b = pi.gather(-1, t.m[bad][:, None, None].expand(-1, T, 1))[..., 0]
+            q_b = torch.bmm(pi, lik[t.units[bad]])
+            q_b = q_b.sub_(own_b[:, :, None] * lik[u_star[bad]][:, None, :]).clamp_(min=0)
+            q[bad] = q_b * mass[bad, None, None]
+            own[bad] = own_b * mass[bad, None]
+        return q, own
 
     def _updated_units(self, new: dict[str, Tensor], at: dict[str, Tensor]) -> Tensor:
         """``log p(at[t] | u ∪ new[a])`` for every distinct unit ``u``: ``[T, A, U]``."""
@@ -548,7 +642,7 @@ class EPIGProblem:
             a_of = torch.arange(size, device=cell.device)[:, None, None].expand(cell.shape)
             a_of, target, cell = a_of.flatten(), target.flatten(), cell.flatten()
             n = lookup[a_of, rows, cell]  # the draw's triple (-1: pruned, weight 0)
-            G = t.G[n.clamp(min=0), target]  # [N_s, M]
+            G = t.logits(n.clamp(min=0), target)  # [N_s, M]
             unit = categorical(G, generator)  # the target's unit, from π'_t
             s_t = self._second(rows, cell // O, unit, s_a, generator)
             weight = self.weights[rows] * (n >= 0) / J
@@ -604,7 +698,7 @@ class EPIGProblem:
         log_mass = t.log_mass[tri].masked_fill(~valid, -torch.inf)
         m_star = t.m[tri]
         u_star = t.units[tri].gather(-1, m_star.unsqueeze(-1))[..., 0]  # [N_s, n_max]
-        pi = softmax(t.G[tri, target[:, None]])  # π'_{n, t}: [N_s, n_max, M]
+        pi = softmax(t.logits(tri, target[:, None]))  # π'_{n, t}: [N_s, n_max, M]
         own = pi.gather(-1, m_star.unsqueeze(-1))[..., 0]
         others = pi.scatter(-1, m_star.unsqueeze(-1), 0.0)
         units = t.units[tri]  # [N_s, n_max, M]
@@ -618,6 +712,13 @@ class EPIGProblem:
         term = (log_joint - log_first - log_second) * weight
         total = torch.zeros(size, device=a_of.device, dtype=term.dtype)
         return total.index_add_(0, a_of, torch.where(weight > 0, term, torch.zeros_like(term)))
+
+
+def _tolerance(t: Tensor) -> float:
+    """The relative tolerance of the prior's structure checks in ``t``'s dtype: 1e-9 in
+    float64, a thousand times the resolution in float32 (its log-probabilities round at about
+    1e-7 relative, so a float64 tolerance refused every float32 state, the default on CUDA)."""
+    return max(1e-9, 1e3 * torch.finfo(t.dtype).eps)
 
 
 def _first_alike(keys: Tensor) -> Tensor:

@@ -23,6 +23,7 @@ from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
 from spcoae_torch.experiments.methods import parse_method
 from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.models.base import first_rows
 from spcoae_torch.models.gaussian_position import GaussianPosition
 from spcoae_torch.planners import make_planner
 from spcoae_torch.planners.distinct import distinct_particles
@@ -307,3 +308,76 @@ def test_epig_cost_refuses_an_eta_the_other_cost_planners_refuse(eta):
     for name, key in (("epig-cost", "epig_eta"), ("ig-cost", "eta")):
         with pytest.raises(ValueError, match=f"{key} must be a finite number >= 0"):
             make_planner(name, **{key: eta})
+
+
+@pytest.mark.parametrize("attach", ["C", "i"])
+def test_the_other_units_taken_per_key_equal_the_softmax_and_fall_back_where_digits_go(attach):
+    """``EPIGProblem._other_units`` sums the units once per (candidate, particle, column) key
+    and takes the own unit out per triple; it equals ``Σ_{m ≠ m*} π'[m] p(v | m)`` and
+    ``π'[m*]`` from the softmax of each triple's ``G`` (nothing subtracted), with the words on
+    ``C`` or on ``i``; and where the own unit held nearly all the weight before the update and
+    little after (its ``H`` raised by 40 nats: taking it out of the sum would lose every
+    digit) it falls back to that softmax."""
+    from spcoae_torch.planners.base import ScoringInputs
+    from spcoae_torch.planners.epig import EPIGProblem
+
+    words = BagOfWords(H["beta"], vocabulary=VOCABULARY, attach=attach)
+    position = GaussianPosition(m0=H["m0"], kappa0=H["kappa0"], V0=H["V0"], nu0=NU0)
+    model = SpatialConceptModel([position, words], ConceptPrior(alpha=1.3, gamma=0.4, L=3, K=4))
+    pf = ParticleFilter(model, 30, seed=1, dtype=torch.float64)
+    for observation in OBSERVATIONS:
+        pf.update(observation)
+    candidates = {"position": torch.as_tensor(CANDIDATES)}
+    planner = ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0)
+    inputs = ScoringInputs(model, pf.state, candidates, pf.weights(), None, None)
+    problem = EPIGProblem(inputs, planner.target_values(inputs), planner)
+    values, V = problem.tables.support(planner.max_support)
+    lik = problem.tables.unit_log_likelihood(values, V).exp().T  # p(v | u): [U, V]
+    (chunk,) = problem.chunks()
+    t = problem.triples(*chunk)
+    N, T = t.own.shape
+    mass = torch.rand(N, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+
+    def reference(t):
+        pi = torch.softmax(t.logits(torch.arange(N)[:, None], torch.arange(T)), -1)
+        own = pi.gather(-1, t.m[:, None, None].expand(-1, T, 1))[..., 0]
+        others = pi.scatter(-1, t.m[:, None, None].expand(-1, T, 1), 0.0)
+        return torch.bmm(others, lik[t.units]) * mass[:, None, None], own * mass[:, None]
+
+    u_star = t.units.gather(1, t.m[:, None])[:, 0]
+    assert t.key.max() + 1 < N  # triples share keys: the sums per key are shared
+    first = first_rows(t.key)  # one triple per key: its own unit 40 nats above the others
+    raised = t.H.clone()
+    raised[t.key[first], :, t.m[first]] += 40.0
+    dominated = dataclasses.replace(t, H=raised)
+    for case in (t, dominated):
+        q, own = EPIGProblem._other_units(case, lik, u_star, mass)
+        q_ref, own_ref = reference(case)
+        torch.testing.assert_close(q, q_ref, rtol=0, atol=1e-14)
+        torch.testing.assert_close(own, own_ref, rtol=0, atol=1e-14)
+
+
+def test_float32_scores_the_float64_state_alike(setting):
+    """EPIG in float32 (the default on CUDA) takes the same state as float64 and agrees to
+    1e-4 relative; its structure checks once refused every float32 state (a float64
+    tolerance on float32 log-probabilities)."""
+    _, model, pf, _, _ = setting
+    state = pf.state
+
+    def single(t):
+        return t.float() if t.is_floating_point() else t
+
+    narrow = dataclasses.replace(
+        state,
+        n_ci=single(state.n_ci),
+        stats={name: {k: single(v) for k, v in s.items()} for name, s in state.stats.items()},
+        log_weights=single(state.log_weights),
+    )
+    planner = ExpectedPredictiveInformationGain("exact")
+    candidates = torch.as_tensor(CANDIDATES)
+    wide = planner.score(model, state, {"position": candidates}, weights=pf.weights())
+    got = planner.score(
+        model, narrow, {"position": candidates.float()}, weights=pf.weights().float()
+    )
+    assert got.utilities.dtype == torch.float32
+    np.testing.assert_allclose(got.utilities.double(), wide.utilities, rtol=1e-4)
