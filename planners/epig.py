@@ -63,8 +63,8 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   the weights ``exp(G[m ≠ m*])`` and their sums over the units, ``Σ_m`` and ``Σ_m ·
   p(s_t | m)``, are taken once per key and each triple takes its own unit out of them and
   puts ``G[m*]`` in (absolute rounding about 1e-16 times the ratio of the key's sum to the
-  triple's normaliser; where that ratio exceeds 10⁴, or ``G[m*]`` exceeds the key's weights
-  by more than ``exp`` can hold, the triple's softmax is used instead,
+  triple's normaliser; where that ratio exceeds ε^-¼ (about 10⁴ in float64), or ``G[m*]``
+  exceeds the key's weights by more than ``exp`` can hold, the triple's softmax is used,
   :meth:`EPIGProblem._other_units`). Cost
   ``O(D (L K)² + A D L K + N_k T (L + K) + N_k T M V + N T V + A U T V²)`` for
   ``N <= A D L K`` kept triples with ``N_k <= N`` keys (13 399 keys for 38 925 triples on
@@ -102,6 +102,7 @@ from dataclasses import dataclass, fields
 import torch
 from torch import Tensor
 
+from spcoae_torch.engine.particles import stats_rows
 from spcoae_torch.models.base import Component, Stats, first_rows
 from spcoae_torch.planners.base import (
     MAX_ELEMENTS,
@@ -659,7 +660,7 @@ class EPIGProblem:
     ) -> dict[str, Tensor]:
         """``S_t`` from unit ``unit`` of particle ``rows`` once ``s_a`` is in unit ``m_star``
         (``Component.update``, then ``Component.sample``): ``[N_s, *event]``."""
-        stats, slot = self.state.select(rows).stats, self.tables.unit_to_slot
+        stats, slot = stats_rows(self.state.stats, rows), self.tables.unit_to_slot
         return {
             c.name: c.sample(
                 c.update(stats[c.name], s_a[c.name], slot(m_star, c)), slot(unit, c), generator

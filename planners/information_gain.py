@@ -80,6 +80,8 @@ from typing import ClassVar, Literal
 import torch
 from torch import Tensor
 
+from spcoae_torch.engine.particles import stats_rows
+from spcoae_torch.models.base import first_rows
 from spcoae_torch.planners.base import (
     MAX_ELEMENTS,
     Planner,
@@ -415,14 +417,10 @@ class PooledSampler(Sampler):
         particle and slot that has it), against every unit: ``log p(S^{u, j} | u')``,
         ``[J, U, U']``."""
         U = tables.U
-        flat = tables.unit_inverse.reshape(-1)
-        first = torch.full((U,), flat.numel(), dtype=torch.long, device=flat.device)
-        first = first.scatter_reduce(
-            0, flat, torch.arange(flat.numel(), device=flat.device), reduce="amin"
-        )
+        first = first_rows(tables.unit_inverse.reshape(-1))  # [U]
         M = tables.unit_inverse.shape[1]
         rows, units = first // M, first % M  # a (particle, unit) of each distinct unit
-        stats = tables.state.select(rows).stats
+        stats = stats_rows(tables.state.stats, rows)
         values = {}
         for c in tables.sampled:
             x = c.sample(stats[c.name], tables.unit_to_slot(units, c).expand(J, U), generator)
