@@ -170,9 +170,10 @@ class Planner(ABC):
         allowed: Tensor | None = None,
         *,
         generator: torch.Generator | None = None,
+        prefer: Tensor | None = None,
     ) -> int:
         """Index of the best allowed candidate (see :func:`select`)."""
-        return select(utilities, allowed, generator=generator)
+        return select(utilities, allowed, generator=generator, prefer=prefer)
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}()"
@@ -185,7 +186,11 @@ TIE_TOLERANCE = 1e-9
 
 
 def select(
-    utilities: Tensor, allowed: Tensor | None = None, *, generator: torch.Generator | None = None
+    utilities: Tensor,
+    allowed: Tensor | None = None,
+    *,
+    generator: torch.Generator | None = None,
+    prefer: Tensor | None = None,
 ) -> int:
     """``argmax`` of ``utilities [A]`` over ``allowed [A]`` (bool; ``None``: all allowed).
 
@@ -193,8 +198,12 @@ def select(
     best are ties: they differ by rounding, not by information (after the first observation
     every particle predicts every candidate alike and the IG is 0 to about 1e-16 everywhere;
     without the tolerance the choice would follow the rounding of the arithmetic, and change
-    with it). Ties go to the first index, or to a uniformly drawn one of them when a
-    ``generator`` is given. Raises ``ValueError`` when no candidate is allowed, when an
+    with it). ``prefer [A]`` (bool) narrows the ties to the preferred ones when any of them is
+    preferred: the explorer prefers the candidates not yet visited, so that with revisits a
+    visited candidate is chosen only when it is strictly better (when every particle is the
+    same, the IG is 0 everywhere and a robot that took the first tie would stay where it is
+    for good). The ties left go to the first index, or to a uniformly drawn one of them when
+    a ``generator`` is given. Raises ``ValueError`` when no candidate is allowed, when an
     allowed utility is NaN, or when every allowed utility is ``-inf`` (e.g. every allowed
     candidate is unreachable).
     """
@@ -218,6 +227,15 @@ def select(
     if best == -torch.inf:
         raise ValueError("every allowed candidate has utility -inf (unreachable?)")
     ties = torch.nonzero(masked >= best - TIE_TOLERANCE * max(1.0, abs(float(best)))).flatten()
+    if prefer is not None:
+        prefer = torch.as_tensor(prefer, device=utilities.device)
+        if prefer.dtype != torch.bool or prefer.shape != utilities.shape:
+            raise ValueError(
+                f"prefer must be a bool tensor of shape {tuple(utilities.shape)}, got "
+                f"{prefer.dtype} {tuple(prefer.shape)}"
+            )
+        preferred = ties[prefer[ties]]
+        ties = preferred if preferred.numel() else ties
     if generator is None or ties.numel() == 1:
         return int(ties[0])
     pick = torch.randint(ties.numel(), (1,), generator=generator, device=generator.device)

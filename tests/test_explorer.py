@@ -64,6 +64,21 @@ def test_revisits_are_allowed_when_asked(env):
     assert len({s.decision.index for s in steps}) < len(steps)
 
 
+def test_with_revisits_a_tie_goes_to_a_candidate_not_yet_visited(env):
+    # After one observation every particle agrees: the IG is 0 everywhere to rounding, a
+    # tie. The first tie would be the candidate just visited, again and again (the robot
+    # stayed at its first candidate for 100 steps in 3 of 10 Experiment II seeds).
+    explorer = make_explorer(env, planner="ig", revisits=True)
+    steps = explorer.run(env.teacher(), steps=2)
+    assert all(float(s.decision.information_gain.abs().max()) < 1e-9 for s in steps)
+    assert steps[0].decision.index != steps[1].decision.index
+    # A visited candidate is still chosen when it is strictly the best.
+    utilities = torch.zeros(env.n_candidates, dtype=torch.float64)
+    utilities[steps[0].decision.index] = 1.0
+    unvisited = torch.as_tensor(~explorer.state.visited)
+    assert explorer.planner.select(utilities, prefer=unvisited) == steps[0].decision.index
+
+
 def test_ig_stopping_rule(env):
     explorer = make_explorer(env, planner="ig", stop_below=1e9, patience=2)
     steps = explorer.run(env.teacher(), steps=20)

@@ -184,7 +184,8 @@ class Explorer:
         )
         utilities = scores.utilities
         mask = torch.as_tensor(allowed, device=utilities.device)
-        index = self.planner.select(utilities, mask)
+        unvisited = torch.as_tensor(~self.state.visited, device=utilities.device)
+        index = self.planner.select(utilities, mask, prefer=unvisited)
         decision = Decision(
             index=index,
             position=self.env.candidates[index].copy(),

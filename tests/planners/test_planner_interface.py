@@ -63,6 +63,21 @@ def test_utilities_equal_to_rounding_tie():
     assert select(torch.tensor([0.0, 5e-10, -5.0], dtype=torch.float64)) == 0
 
 
+def test_ties_go_to_a_preferred_candidate_when_one_ties():
+    u = torch.tensor([0.5, 0.9, 0.9, 0.9, 0.2], dtype=torch.float64)
+    prefer = torch.tensor([True, False, True, True, True])
+    assert select(u, prefer=prefer) == 2
+    draws = [torch.Generator().manual_seed(s) for s in range(20)]
+    picks = {select(u, prefer=prefer, generator=g) for g in draws}
+    assert picks == {2, 3}  # the preferred ties only
+    assert select(u, prefer=torch.tensor([True, False, False, False, True])) == 1  # none ties
+    assert select(u, prefer=torch.ones(5, dtype=torch.bool)) == select(u)
+    assert select(u + 1e-12 * torch.arange(5), prefer=prefer) == 2  # rounding is a tie
+    assert select(torch.tensor([0.0, 1e-6, 0.0]), prefer=torch.tensor([True, False, True])) == 1
+    with pytest.raises(ValueError, match="prefer must be a bool"):
+        select(u, prefer=torch.ones(4, dtype=torch.bool))
+
+
 def test_select_refuses_nothing_allowed_nan_and_unreachable():
     u = torch.tensor([0.1, 0.2])
     with pytest.raises(ValueError, match="no candidate is allowed"):
