@@ -24,7 +24,8 @@ teacher (:class:`Speaker`) gives each modality whose source is the sentence (the
 the sentence it said; ``words=False`` withholds the bag of words (the words component stays in
 the model but is never observed: its predictive is 1 under every concept and its
 pseudo-utterances are empty, so it changes nothing). :func:`run_seeds` runs several seeds and
-writes their means and spreads.
+writes their means and spreads (``seeds.json``) and their per-step curves (``curves.csv``,
+``curves.png``); :func:`sweeps_figure` draws the curves of several such folders together.
 """
 
 from __future__ import annotations
@@ -46,7 +47,14 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from spcoae_torch.envs.environment import Environment  # noqa: E402
+from spcoae_torch.experiments.curves import (  # noqa: E402
+    METRICS,
+    curve_columns,
+    curve_rows,
+    curves_figure,
+)
 from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density  # noqa: E402
+from spcoae_torch.experiments.results import RunResult, read_steps, write_csv  # noqa: E402
 from spcoae_torch.experiments.runner import CHECKPOINT_EVERY, IMAGE_EVERY  # noqa: E402
 from spcoae_torch.exploration.config import configure  # noqa: E402
 from spcoae_torch.exploration.explorer import Explorer, Step  # noqa: E402
@@ -461,4 +469,54 @@ def run_seeds(out: str | Path, seeds: Sequence[int], **options: Any) -> dict[str
     summary["runs"] = {str(s): r for s, r in results.items()}
     out.mkdir(parents=True, exist_ok=True)
     RunFolder(out).write_json("seeds.json", summary)
+    runs = seed_results(out, list(results))
+    write_csv(
+        out / "curves.csv",
+        curve_rows(runs[0].home, out.name, out.name, runs, list(METRICS), False),
+        curve_columns(list(METRICS)),
+    )
+    fig = sweeps_figure([out], seeds=list(results))
+    fig.savefig(out / "curves.png", dpi=100)
+    plt.close(fig)
     return summary
+
+
+def seed_results(
+    out: str | Path, seeds: Sequence[int] | None = None, label: str | None = None
+) -> list[RunResult]:
+    """The finished seeds of a :func:`run_seeds` folder (``seeds``, default every
+    ``seed-<s>`` with a ``summary.json``), in seed order, as
+    :class:`~spcoae_torch.experiments.results.RunResult` of group ``label`` (default: the
+    folder's name) for :mod:`spcoae_torch.experiments.curves`."""
+    out = Path(out)
+    if seeds is None:
+        found = [p.name.removeprefix("seed-") for p in out.glob("seed-*")]
+        seeds = sorted(int(s) for s in found if s.isdigit())
+    results = []
+    for s in seeds:
+        folder = out / f"seed-{s}"
+        if not (folder / "summary.json").exists():
+            continue
+        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
+        steps = read_steps(folder / "steps.csv")
+        group = label or out.name
+        results.append(RunResult(summary["env"], group, s, folder, summary, steps))
+    return results
+
+
+def sweeps_figure(
+    folders: Sequence[str | Path],
+    labels: Sequence[str] | None = None,
+    seeds: Sequence[int] | None = None,
+) -> plt.Figure:
+    """The per-step curves (ARI step by step and padded of C and i, cumulative travel; mean
+    ± standard deviation over the seeds) of one or more :func:`run_seeds` folders, one
+    colour each (``labels``, default the folders' names)."""
+    labels = list(labels) if labels is not None else [Path(f).name for f in folders]
+    groups = [
+        (label, seed_results(folder, seeds, label))
+        for folder, label in zip(folders, labels, strict=True)
+    ]
+    counts = sorted({len(runs) for _, runs in groups})
+    seeds_text = " or ".join(map(str, counts))
+    return curves_figure(groups, f"Experiment II, mean ± sd over {seeds_text} seeds")

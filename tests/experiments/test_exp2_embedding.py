@@ -8,10 +8,12 @@ as in test_exp2.py); the one with the embedding needs the ``[language]`` extra.
 
 from __future__ import annotations
 
+import csv
 import json
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -22,8 +24,11 @@ from spcoae_torch.experiments.exp2 import (
     learning_stopped_step,
     run_experiment2,
     run_seeds,
+    seed_results,
+    sweeps_figure,
     with_corpus,
 )
+from spcoae_torch.experiments.results import read_steps
 from spcoae_torch.language.sentences import SentenceCorpus, SentenceWarning
 
 MINI = dict(steps=4, particles=20, pseudo=2, snapshots=(), progress=False, tensorboard=False)
@@ -88,6 +93,19 @@ def test_several_seeds_in_one_command(tmp_path):
             "0.1 of max, 3 steps", "0.25 of max, 3 steps", "0.25 of max, 5 steps",
             "0.5 of max, 5 steps", "0.5 of max, 10 steps",
         }  # fmt: skip
+    # The per-step curves: mean and sample sd over the seeds of each steps.csv column (the
+    # csv keeps 6 significant digits).
+    with open(tmp_path / "two" / "curves.csv", newline="") as handle:
+        curves = list(csv.DictReader(handle))
+    assert [int(row["at"]) for row in curves] == [1, 2, 3, 4]
+    assert {row["runs"] for row in curves} == {"2"}
+    for key in ("ari_C_padded", "ari_i", "cumulative_cells"):
+        table = np.array([read_steps(tmp_path / "two" / f"seed-{s}" / "steps.csv")[key]
+                          for s in (3, 4)])  # fmt: skip
+        mean, sd = (np.array([float(r[f"{key}_{s}"]) for r in curves]) for s in ("mean", "std"))
+        np.testing.assert_allclose(mean, table.mean(0), rtol=1e-5, atol=1e-9)
+        np.testing.assert_allclose(sd, table.std(0, ddof=1), rtol=1e-5, atol=1e-9)
+    assert (tmp_path / "two" / "curves.png").stat().st_size > 0
     finished = tmp_path / "two" / "seed-4" / "experiment2.json"
     stamp = finished.stat().st_mtime_ns
     # The same command again with one more seed: the finished seeds are read, not rerun.
@@ -97,6 +115,10 @@ def test_several_seeds_in_one_command(tmp_path):
     assert finished.stat().st_mtime_ns == stamp
     assert again["runs"]["4"] == json.loads(finished.read_text())
     assert again["seeds"] == [3, 4, 5] and again["runs"]["5"]["seed"] == 5
+    assert [r.trial for r in seed_results(tmp_path / "two")] == [3, 4, 5]
+    assert [r.trial for r in seed_results(tmp_path / "two", [4])] == [4]
+    figure = sweeps_figure([tmp_path / "two", tmp_path / "two"], labels=["a", "b"], seeds=[3])
+    assert "1 seeds" in figure.texts[0].get_text()
 
 
 def test_a_run_with_the_embedding_and_without_the_words(tmp_path):
