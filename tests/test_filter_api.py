@@ -99,6 +99,23 @@ def test_only_the_heard_modalities_are_reported_to_their_components():
     assert words.lengths == [1, 2]
 
 
+def test_the_update_keeps_no_autograd_record_and_its_state_is_read_only():
+    # The update runs under torch.inference_mode: its tensors carry no autograd bookkeeping
+    # (fewer dispatches per op) and refuse in-place changes (the state is immutable); the
+    # checkpoint's copies are ordinary tensors, which a user may change.
+    pf = ParticleFilter(model(), 30, seed=2)
+    for observation in OBSERVATIONS:
+        pf.update(observation)
+    made = [pf.state.n_ci, pf.state.log_weights, *pf.state.stats["position"].values()]
+    assert all(t.is_inference() for t in made)
+    with pytest.raises(RuntimeError, match="[Ii]nference tensor"):
+        pf.state.n_ci.add_(1.0)
+    copies = pf.state_dict()["tensors"]
+    assert not any(t.is_inference() for t in copies.values())
+    copies["n_ci"].add_(1.0)
+    assert not torch.equal(copies["n_ci"], pf.state.n_ci)
+
+
 def test_defaults_and_refusals():
     pf = ParticleFilter(model())
     assert pf.num_particles == 1000  # the paper's R
