@@ -439,7 +439,9 @@ def run_seeds(out: str | Path, seeds: Sequence[int], **options: Any) -> dict[str
     """:func:`run_experiment2` once per seed, into ``out/seed-<s>``, and ``out/seeds.json``:
     every seed's result and the mean and standard deviation (over the seeds where it is
     defined) of each of :data:`SEED_KEYS`, with how many seeds define it; ``apart`` is also
-    counted as the seeds where it is above 0.5. Returns what ``seeds.json`` holds.
+    counted as the seeds where it is above 0.5. Returns what ``seeds.json`` holds. Also
+    ``out/curves.csv`` and ``out/curves.png``: mean and standard deviation over the seeds, per
+    step, of the ARIs and the travel (:mod:`spcoae_torch.experiments.curves`).
 
     A seed whose folder already holds its ``experiment2.json`` is not run again (unless
     ``overwrite``): an interrupted sweep goes on where it stopped when the same command is run
@@ -470,36 +472,38 @@ def run_seeds(out: str | Path, seeds: Sequence[int], **options: Any) -> dict[str
     out.mkdir(parents=True, exist_ok=True)
     RunFolder(out).write_json("seeds.json", summary)
     runs = seed_results(out, list(results))
-    write_csv(
-        out / "curves.csv",
-        curve_rows(runs[0].home, out.name, out.name, runs, list(METRICS), False),
-        curve_columns(list(METRICS)),
-    )
-    fig = sweeps_figure([out], seeds=list(results))
-    fig.savefig(out / "curves.png", dpi=100)
-    plt.close(fig)
+    if runs:  # the seeds' folders are here (not on another machine's disk)
+        write_csv(
+            out / "curves.csv",
+            curve_rows(runs[0].home, out.name, out.name, runs, list(METRICS), False),
+            curve_columns(list(METRICS)),
+        )
+        fig = curves_figure([(out.name, runs)], seeds_title([runs]))
+        fig.savefig(out / "curves.png", dpi=100)
+        plt.close(fig)
     return summary
 
 
 def seed_results(
     out: str | Path, seeds: Sequence[int] | None = None, label: str | None = None
 ) -> list[RunResult]:
-    """The finished seeds of a :func:`run_seeds` folder (``seeds``, default every
-    ``seed-<s>`` with a ``summary.json``), in seed order, as
+    """The finished seeds of a :func:`run_seeds` folder as
     :class:`~spcoae_torch.experiments.results.RunResult` of group ``label`` (default: the
-    folder's name) for :mod:`spcoae_torch.experiments.curves`."""
+    folder's name) for :mod:`spcoae_torch.experiments.curves`: ``seeds`` in the order given
+    (default: every ``seed-<s>`` folder, in seed order); a seed is finished when its folder
+    holds ``experiment2.json``, as for :func:`run_seeds`."""
     out = Path(out)
     if seeds is None:
         found = [p.name.removeprefix("seed-") for p in out.glob("seed-*")]
-        seeds = sorted(int(s) for s in found if s.isdigit())
+        seeds = sorted(int(s) for s in found if s.lstrip("-").isdigit())
+    group = label or out.name
     results = []
     for s in seeds:
         folder = out / f"seed-{s}"
-        if not (folder / "summary.json").exists():
+        if not (folder / "experiment2.json").exists():
             continue
         summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
         steps = read_steps(folder / "steps.csv")
-        group = label or out.name
         results.append(RunResult(summary["env"], group, s, folder, summary, steps))
     return results
 
@@ -513,10 +517,17 @@ def sweeps_figure(
     ± standard deviation over the seeds) of one or more :func:`run_seeds` folders, one
     colour each (``labels``, default the folders' names)."""
     labels = list(labels) if labels is not None else [Path(f).name for f in folders]
-    groups = [
-        (label, seed_results(folder, seeds, label))
-        for folder, label in zip(folders, labels, strict=True)
-    ]
-    counts = sorted({len(runs) for _, runs in groups})
-    seeds_text = " or ".join(map(str, counts))
-    return curves_figure(groups, f"Experiment II, mean ± sd over {seeds_text} seeds")
+    groups = []
+    for folder, label in zip(folders, labels, strict=True):
+        runs = seed_results(folder, seeds, label)
+        if not runs:
+            raise ValueError(f"{folder}: no finished seed (seed-<s>/experiment2.json)")
+        groups.append((label, runs))
+    return curves_figure(groups, seeds_title([runs for _, runs in groups]))
+
+
+def seeds_title(groups: Sequence[Sequence[RunResult]]) -> str:
+    """The figures' title: how many seeds each curve averages."""
+    counts = sorted({len(runs) for runs in groups})
+    seeds = " or ".join(map(str, counts))
+    return f"Experiment II, mean ± sd over {seeds} seed{'s' if counts != [1] else ''}"

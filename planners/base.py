@@ -203,9 +203,10 @@ def select(
     visited candidate is chosen only when it is strictly better (when every particle is the
     same, the IG is 0 everywhere and a robot that took the first tie would stay where it is
     for good). The ties left go to the first index, or to a uniformly drawn one of them when
-    a ``generator`` is given. Raises ``ValueError`` when no candidate is allowed, when an
-    allowed utility is NaN, or when every allowed utility is ``-inf`` (e.g. every allowed
-    candidate is unreachable).
+    a ``generator`` is given. Raises ``ValueError`` when ``allowed`` or ``prefer`` is not a
+    bool mask of the utilities' shape, when no candidate is allowed, when an allowed utility is
+    NaN, or when every allowed utility is ``-inf`` (e.g. every allowed candidate is
+    unreachable).
     """
     utilities = torch.as_tensor(utilities)
     if utilities.dim() != 1 or utilities.shape[0] == 0:
@@ -218,6 +219,13 @@ def select(
             f"allowed must be a bool tensor of shape {tuple(utilities.shape)}, got "
             f"{allowed.dtype} {tuple(allowed.shape)}"
         )
+    if prefer is not None:
+        prefer = torch.as_tensor(prefer, device=utilities.device)
+        if prefer.dtype != torch.bool or prefer.shape != utilities.shape:
+            raise ValueError(
+                f"prefer must be a bool tensor of shape {tuple(utilities.shape)}, got "
+                f"{prefer.dtype} {tuple(prefer.shape)}"
+            )
     if not bool(allowed.any()):
         raise ValueError("no candidate is allowed (every candidate was visited?)")
     if bool(torch.isnan(utilities[allowed]).any()):
@@ -228,12 +236,6 @@ def select(
         raise ValueError("every allowed candidate has utility -inf (unreachable?)")
     ties = torch.nonzero(masked >= best - TIE_TOLERANCE * max(1.0, abs(float(best)))).flatten()
     if prefer is not None:
-        prefer = torch.as_tensor(prefer, device=utilities.device)
-        if prefer.dtype != torch.bool or prefer.shape != utilities.shape:
-            raise ValueError(
-                f"prefer must be a bool tensor of shape {tuple(utilities.shape)}, got "
-                f"{prefer.dtype} {tuple(prefer.shape)}"
-            )
         preferred = ties[prefer[ties]]
         ties = preferred if preferred.numel() else ties
     if generator is None or ties.numel() == 1:

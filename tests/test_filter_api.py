@@ -116,6 +116,21 @@ def test_the_update_keeps_no_autograd_record_and_its_state_is_read_only():
     assert not torch.equal(copies["n_ci"], pf.state.n_ci)
 
 
+@pytest.mark.parametrize("rejuvenate", [0, 1])
+def test_inference_mode_changes_no_float(rejuvenate):
+    # The same updates with and without the decorator: equal tensors and generator state.
+    options = {"rejuvenate": rejuvenate, "rejuvenate_window": 3, "rejuvenate_every": 2}
+    plain = ParticleFilter(model(), 50, seed=5, **options)
+    fast = ParticleFilter(model(), 50, seed=5, **options)
+    for observation in OBSERVATIONS * 3:
+        ParticleFilter.update.__wrapped__(plain, observation)
+        fast.update(observation)
+    a, b = plain.state.tensors(), fast.state.tensors()
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
+    assert torch.equal(plain.generator.get_state(), fast.generator.get_state())
+    assert fast.state.n_ci.is_inference() and not plain.state.n_ci.is_inference()
+
+
 def test_defaults_and_refusals():
     pf = ParticleFilter(model())
     assert pf.num_particles == 1000  # the paper's R

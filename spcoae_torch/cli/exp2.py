@@ -50,7 +50,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         default=None,
         help="run N seeds (--seed, --seed + 1, ...) into OUT/seed-<s> and write OUT/seeds.json "
-        "with their means and spreads (default: one run into OUT)",
+        "with their means and spreads, OUT/curves.csv and OUT/curves.png with their per-step "
+        "curves (default: one run into OUT)",
     )
     p.add_argument(
         "--modality",

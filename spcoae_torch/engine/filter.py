@@ -193,10 +193,10 @@ class ParticleFilter:
     def update(self, observation: Mapping[str, Any]) -> StepResult:
         """Learn one observation (Algorithm 1). Bad input raises ``ValueError`` unchanged.
 
-        Runs under ``torch.inference_mode`` (no autograd bookkeeping: 1.07-1.15x faster at
-        R = 1000, benchmarks/update.py, the same floats): the new state's tensors are
-        inference tensors, read-only outside it (the state is immutable anyway; the
-        checkpoint's copies, :meth:`state_dict`, are ordinary tensors)."""
+        Runs under ``torch.inference_mode`` (no autograd bookkeeping: 1.09-1.14x faster at
+        R = 1000 in alternating runs, the same floats): the new state's tensors are inference
+        tensors, which refuse in-place torch operations outside inference mode (the state is
+        immutable anyway; the checkpoint's copies, :meth:`state_dict`, are ordinary tensors)."""
         encoded = self.encode(observation)
         before = self.state.log_evidence
         batched = {name: x.unsqueeze(0) for name, x in encoded.items()}  # [1, *event]: all

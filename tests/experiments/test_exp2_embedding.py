@@ -118,7 +118,9 @@ def test_several_seeds_in_one_command(tmp_path):
     assert [r.trial for r in seed_results(tmp_path / "two")] == [3, 4, 5]
     assert [r.trial for r in seed_results(tmp_path / "two", [4])] == [4]
     figure = sweeps_figure([tmp_path / "two", tmp_path / "two"], labels=["a", "b"], seeds=[3])
-    assert "1 seeds" in figure.texts[0].get_text()
+    assert figure.texts[0].get_text().endswith("over 1 seed")
+    with pytest.raises(ValueError, match="no finished seed"):
+        sweeps_figure([tmp_path / "two"], seeds=[7])
 
 
 def test_a_run_with_the_embedding_and_without_the_words(tmp_path):

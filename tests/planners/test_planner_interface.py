@@ -76,6 +76,8 @@ def test_ties_go_to_a_preferred_candidate_when_one_ties():
     assert select(torch.tensor([0.0, 1e-6, 0.0]), prefer=torch.tensor([True, False, True])) == 1
     with pytest.raises(ValueError, match="prefer must be a bool"):
         select(u, prefer=torch.ones(4, dtype=torch.bool))
+    with pytest.raises(ValueError, match="prefer must be a bool"):  # checked first
+        select(u, torch.zeros(5, dtype=torch.bool), prefer=torch.ones(5))
 
 
 def test_select_refuses_nothing_allowed_nan_and_unreachable():
