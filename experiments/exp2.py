@@ -54,7 +54,7 @@ from spcoae_torch.experiments.curves import (  # noqa: E402
     curves_figure,
 )
 from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density  # noqa: E402
-from spcoae_torch.experiments.results import RunResult, read_steps, write_csv  # noqa: E402
+from spcoae_torch.experiments.results import RunResult, read_result, write_csv  # noqa: E402
 from spcoae_torch.experiments.runner import CHECKPOINT_EVERY, IMAGE_EVERY  # noqa: E402
 from spcoae_torch.exploration.config import configure  # noqa: E402
 from spcoae_torch.exploration.explorer import Explorer, Step  # noqa: E402
@@ -496,16 +496,9 @@ def seed_results(
     if seeds is None:
         found = [p.name.removeprefix("seed-") for p in out.glob("seed-*")]
         seeds = sorted(int(s) for s in found if s.lstrip("-").isdigit())
-    group = label or out.name
-    results = []
-    for s in seeds:
-        folder = out / f"seed-{s}"
-        if not (folder / "experiment2.json").exists():
-            continue
-        summary = json.loads((folder / "summary.json").read_text(encoding="utf-8"))
-        steps = read_steps(folder / "steps.csv")
-        results.append(RunResult(summary["env"], group, s, folder, summary, steps))
-    return results
+    done = [s for s in seeds if (out / f"seed-{s}" / "experiment2.json").exists()]
+    found = (read_result(out / f"seed-{s}", None, label or out.name, s) for s in done)
+    return [result for result in found if result is not None]
 
 
 def sweeps_figure(

@@ -47,24 +47,21 @@ def read_steps(path: str | Path) -> dict[str, np.ndarray]:
     }
 
 
+def read_result(folder: Path, home: str | None, group: str, trial: int) -> RunResult | None:
+    """The result stored in a run's ``folder`` (``None`` without its ``summary.json``);
+    ``home=None`` takes the environment its summary names."""
+    summary_path = folder / "summary.json"
+    if not summary_path.exists():
+        return None
+    summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    steps = read_steps(folder / "steps.csv")
+    return RunResult(home or summary["env"], group, trial, folder, summary, steps)
+
+
 def load_results(runs: Iterable[Run]) -> list[RunResult]:
     """The results of runs that finished (a run without ``summary.json`` is left out)."""
-    results = []
-    for run in runs:
-        summary_path = run.folder / "summary.json"
-        if not summary_path.exists():
-            continue
-        results.append(
-            RunResult(
-                home=run.home.name,
-                group=run.group,
-                trial=run.trial,
-                folder=run.folder,
-                summary=json.loads(summary_path.read_text(encoding="utf-8")),
-                steps=read_steps(run.folder / "steps.csv"),
-            )
-        )
-    return results
+    found = (read_result(run.folder, run.home.name, run.group, run.trial) for run in runs)
+    return [result for result in found if result is not None]
 
 
 def mean_std(values: Sequence[float] | np.ndarray) -> tuple[float, float]:
