@@ -159,17 +159,18 @@ def add_to_slot(t: Tensor, slot: Tensor, value: Tensor | float, *, event_dims: i
         value: broadcastable to ``[*B, R, *E]`` (``−x`` takes ``x`` away).
 
     Returns ``[*B, R, S, *E]``: the same floats as ``t + one_hot(slot) · value`` (adding 0 is
-    exact) for finite values, by one ``scatter_add_`` into a copy of ``t`` (1.7-3.9x faster
-    than the ``[*B, R, S, *E]`` product at R = 1000, S = 10, E of 0 to 100 values: measured).
+    exact) for finite values, by one out-of-place ``scatter_add`` (1.7-3.9x faster than the
+    ``[*B, R, S, *E]`` product at R = 1000, S = 10, E of 0 to 100 values: measured).
     """
     inner = t.shape[t.dim() - event_dims - 1 :]  # [S, *E]
     event = inner[1:]
-    out = t.expand(*slot.shape, *inner).clone()
     index = slot.reshape(*slot.shape, 1, *(1,) * event_dims).expand(*slot.shape, 1, *event)
     src = torch.as_tensor(value, dtype=t.dtype, device=t.device)
     if src.dim():
         src = src.unsqueeze(src.dim() - event_dims)  # [*B, R|1, 1, *E]
-    return out.scatter_add_(slot.dim(), index, src.expand(*slot.shape, 1, *event))
+    if t.shape[: slot.dim()] != slot.shape:
+        t = t.expand(*slot.shape, *inner)
+    return t.scatter_add(slot.dim(), index, src.expand(*slot.shape, 1, *event))
 
 
 def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:

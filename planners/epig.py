@@ -115,7 +115,7 @@ from spcoae_torch.planners.distinct import distinct_particles
 from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import PseudoObservationTables, softmax
 from spcoae_torch.planners.travel_cost import WithTravelCost, check_eta
-from spcoae_torch.rng import categorical
+from spcoae_torch.rng import categorical, finite_or_zero
 
 MODES: tuple[str, ...] = ("auto", "exact", "sample")
 TARGETS: tuple[str, ...] = ("unvisited", "all")
@@ -586,7 +586,7 @@ class EPIGProblem:
         info = torch.finfo(t.own.dtype)
         digits, reach = info.eps**0.25, 0.5 * math.log(info.max)
         peak = t.H.amax(-1, keepdim=True)  # [K, T, 1]
-        peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
+        peak = finite_or_zero(peak)
         E = (t.H - peak).exp()  # [K, T, M]
         total = E.sum(-1)[t.key]  # Σ_m E: [N, T]
         weighted = torch.bmm(E, lik[t.key_units])[t.key]  # Σ_m E p(v | m): [N, T, V]

@@ -46,7 +46,7 @@ from torch import Tensor
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
 from spcoae_torch.models.base import Component, Stats
-from spcoae_torch.rng import categorical, shifted_exp
+from spcoae_torch.rng import categorical, finite_or_zero, shifted_exp
 
 
 @dataclass(frozen=True)
@@ -468,7 +468,7 @@ class PseudoObservationTables:
         index = self.unit_inverse.reshape(1, -1).expand(A, -1)
         neg_inf = torch.full((A, self.U), -torch.inf, device=self.device, dtype=self.dtype)
         peak = neg_inf.scatter_reduce(1, index, flat, reduce="amax")
-        peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
+        peak = finite_or_zero(peak)
         total = torch.zeros_like(peak).scatter_add_(1, index, (flat - peak.gather(1, index)).exp())
         return total.log() + peak
 

@@ -38,12 +38,17 @@ def seeded_from(generator: torch.Generator) -> Iterator[None]:
         yield
 
 
+def finite_or_zero(peak: Tensor) -> Tensor:
+    """``peak`` with its non-finite values (a maximum over ``-inf`` only) replaced by 0, the
+    shift of a log-sum-exp that leaves such a row at ``-inf`` (one op, the same floats as
+    ``where(isfinite(peak), peak, 0)``)."""
+    return torch.nan_to_num(peak, nan=0.0, posinf=0.0, neginf=0.0)
+
+
 def shifted_exp(logits: Tensor) -> Tensor:
     """``exp(logits − max)`` along the last dim: weights proportional to ``softmax(logits)``
     (a row of ``-inf`` gives zeros)."""
-    peak = logits.amax(-1, keepdim=True)
-    peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
-    return (logits - peak).exp_()
+    return (logits - finite_or_zero(logits.amax(-1, keepdim=True))).exp_()
 
 
 def inverse_cdf(cdf: Tensor, uniforms: Tensor) -> Tensor:

@@ -122,8 +122,9 @@ def test_weights_and_evidence_unchanged_and_statistics_follow_the_histories():
     assert_state_matches_histories(pf.model, pf.observation_log, moved)
 
 
-def per_particle(model, state, log, generator, *, sweeps, window):
-    """The move written plainly: :func:`gibbs_site` on every particle at every site."""
+def per_particle(model, state, log, generator, *, sweeps, window, moved=None):
+    """The move written plainly: :func:`gibbs_site` on every particle at every site (and, in
+    ``moved``, whether any particle drew another cell at each site visited)."""
     sites = torch.tensor(window_sites(state.num_observations, window, generator))
     concepts, positions = state.concepts.clone(), state.positions.clone()
     n_ci, stats = state.n_ci, state.stats
@@ -133,6 +134,8 @@ def per_particle(model, state, log, generator, *, sweeps, window):
             n_ci, stats, c, i, _ = gibbs_site(
                 model, n_ci, stats, x, concepts[:, m], positions[:, m], generator
             )
+            if moved is not None:
+                moved.append(bool(((c != concepts[:, m]) | (i != positions[:, m])).any()))
             concepts[:, m], positions[:, m] = c, i
     return n_ci, stats, concepts, positions
 
@@ -156,6 +159,32 @@ def test_the_move_on_distinct_histories_is_the_move_on_every_particle(window):
             torch.testing.assert_close(
                 grouped.stats[name][key], stats[name][key], rtol=0, atol=1e-9
             )
+    assert torch.equal(g1.get_state(), g2.get_state())
+
+
+def test_sites_where_no_particle_moves_and_sites_where_some_do():
+    # Four far-apart places, each heard with its own word: at most sites every particle
+    # keeps its cell (the grouped move skips those), at some a few change; both kinds
+    # must give what the plain move gives.
+    g = torch.Generator().manual_seed(0)
+    centres = torch.tensor([[0.0, 0.0], [6.0, 0.0], [0.0, 6.0], [6.0, 6.0]])
+    data = []
+    for n in range(40):
+        x = centres[n % 4] + 1.2 * torch.randn(2, generator=g)
+        data.append((x.tolist(), [["kitchen"], ["bed"], ["toilet"], ["sofa"]][n % 4]))
+    pf = run(ParticleFilter(paper_model(), 300, seed=1, rejuvenate=1, rejuvenate_every=100), data)
+    g1, g2 = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
+    grouped = rejuvenate(pf.model, pf.state, pf.observation_log, g1, sweeps=2, window=20)
+    moved: list[bool] = []
+    n_ci, stats, concepts, positions = per_particle(
+        pf.model, pf.state, pf.observation_log, g2, sweeps=2, window=20, moved=moved
+    )
+    assert any(moved) and not all(moved), moved
+    assert torch.equal(grouped.concepts, concepts) and torch.equal(grouped.positions, positions)
+    assert torch.equal(grouped.n_ci, n_ci)
+    for name in stats:
+        for key in stats[name]:
+            assert torch.equal(grouped.stats[name][key], stats[name][key]), (name, key)
     assert torch.equal(g1.get_state(), g2.get_state())
 
 

@@ -18,7 +18,7 @@ from torch import Tensor
 from spcoae_torch.engine.concept_prior import ConceptPrior
 from spcoae_torch.engine.particles import Lineages, ParticleState, stats_rows
 from spcoae_torch.models.base import Component, Stats
-from spcoae_torch.rng import inverse_cdf, inverse_cdf_remainder, shifted_exp
+from spcoae_torch.rng import finite_or_zero, inverse_cdf, inverse_cdf_remainder, shifted_exp
 
 Encoded = dict[str, Tensor]
 
@@ -158,7 +158,7 @@ class SpatialConceptModel:
         on_concept, on_position = self.side_log_predictives(rows_stats, encoded)
         if on_position is not None:
             peak = on_position.amax(-1, keepdim=True)
-            peak = torch.where(torch.isfinite(peak), peak, torch.zeros_like(peak))
+            peak = finite_or_zero(peak)
             weights = (on_position - peak).exp_()  # e^{v_k − v*}: [*B, R, K]
         else:
             peak = torch.zeros((), dtype=n_ci.dtype, device=n_ci.device)

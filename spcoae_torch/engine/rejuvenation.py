@@ -158,7 +158,8 @@ def rejuvenate(
     particle draws its own cell from its group's row with its own uniform (the same draws as
     the per-particle :func:`gibbs_site`), and the new groups are the distinct (group, cell)
     pairs; a group keeps its statistics exactly when it draws its old cell, otherwise it gets
-    ``model.assign`` of the new cell. The groups grow as copies part, at most to R; the R
+    ``model.assign`` of the new cell; a site at which every group draws its old cell changes
+    nothing (no statistics are rebuilt). The groups grow as copies part, at most to R; the R
     particles' tensors are gathered once at the end.
     """
     if state.history is None:
@@ -174,9 +175,11 @@ def rejuvenate(
     else:
         history = torch.cat([state.history.concepts, state.history.positions], 1)
         group, first = unique_rows(history.to(torch.float64))  # [R] group, [U] representative
-    concepts, positions = state.history.concepts[first], state.history.positions[first]
-    n_ci, stats = state.n_ci[first], stats_rows(state.stats, first)
+    concepts = state.history.concepts.index_select(0, first)
+    positions = state.history.positions.index_select(0, first)
+    n_ci, stats = state.n_ci.index_select(0, first), stats_rows(state.stats, first)
     cells = model.L * model.K
+    attach = {c.name: c.attach for c in model.components}
     for _ in range(sweeps):
         shuffle = torch.randperm(len(sites), generator=generator, device=generator.device)
         for m in sites[shuffle.cpu()].tolist():
@@ -185,23 +188,34 @@ def rejuvenate(
             out_ci, out_stats = model.remove(n_ci, stats, x, old_c, old_i)
             logits = model.log_joint(out_ci, out_stats, x).flatten(-2)  # [U, L K]
             cdf = shifted_exp(logits).cumsum_(-1)
-            choice = categorical_cdf(cdf[group], generator)  # [R]: one uniform per particle
+            choice = categorical_cdf(cdf.index_select(0, group), generator)  # [R]: a uniform each
             pairs, group = torch.unique(group * cells + choice, return_inverse=True)
             parent, cell = pairs // cells, pairs % cells
+            if len(pairs) == len(old_c) and torch.equal(cell, old_c * model.K + old_i):
+                continue  # every group drew its old cell (so none split): nothing changes
             new_c, new_i = cell // model.K, cell % model.K
             parent_stats = stats_rows(out_stats, parent)
-            n_ci, moved = model.assign(out_ci[parent], parent_stats, x, new_c, new_i)
-            before, stats = stats, {}
-            for c in model.components:
-                stats[c.name] = moved[c.name]
-                if c.name in x:  # a group that drew its old cell keeps its exact statistics
-                    same = new_c == old_c[parent] if c.attach == "C" else new_i == old_i[parent]
-                    previous = {key: t[parent] for key, t in before[c.name].items()}
-                    stats[c.name] = where_rows(same, previous, moved[c.name])
-            concepts, positions = concepts[parent].clone(), positions[parent].clone()
+            n_ci, moved = model.assign(
+                out_ci.index_select(0, parent), parent_stats, x, new_c, new_i
+            )
+            # a group that drew its old cell keeps its exact statistics, not (s − x) + x
+            same = {"C": new_c == old_c.index_select(0, parent)}
+            same["i"] = new_i == old_i.index_select(0, parent)
+            stats = {
+                name: where_rows(
+                    same[attach[name]], stats_rows({name: s}, parent)[name], moved[name]
+                )
+                if name in x
+                else moved[name]
+                for name, s in stats.items()
+            }
+            concepts, positions = (
+                concepts.index_select(0, parent),
+                positions.index_select(0, parent),
+            )
             concepts[:, m], positions[:, m] = new_c, new_i
-    concepts, positions = concepts[group], positions[group]
-    n_ci, stats = n_ci[group], stats_rows(stats, group)
+    concepts, positions = concepts.index_select(0, group), positions.index_select(0, group)
+    n_ci, stats = n_ci.index_select(0, group), stats_rows(stats, group)
     lineages: Lineages | None = None  # after split-merge: copies may have parted
     if split_merge and n >= 2:  # per particle: copies of a history propose independently
         sampler = GibbsSampler.on_rows(model, log, concepts, positions, n_ci, stats, generator)
