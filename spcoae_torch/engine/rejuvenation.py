@@ -191,29 +191,34 @@ def rejuvenate(
             choice = categorical_cdf(cdf.index_select(0, group), generator)  # [R]: a uniform each
             pairs, group = torch.unique(group * cells + choice, return_inverse=True)
             parent, cell = pairs // cells, pairs % cells
-            if len(pairs) == len(old_c) and torch.equal(cell, old_c * model.K + old_i):
+            old = old_c * model.K + old_i  # [U]
+            if len(pairs) == len(old) and torch.equal(cell, old):
                 continue  # every group drew its old cell (so none split): nothing changes
-            new_c, new_i = cell // model.K, cell % model.K
-            parent_stats = stats_rows(out_stats, parent)
-            n_ci, moved = model.assign(
-                out_ci.index_select(0, parent), parent_stats, x, new_c, new_i
-            )
-            # a group that drew its old cell keeps its exact statistics, not (s − x) + x
-            same = {"C": new_c == old_c.index_select(0, parent)}
-            same["i"] = new_i == old_i.index_select(0, parent)
-            stats = {
-                name: where_rows(
-                    same[attach[name]], stats_rows({name: s}, parent)[name], moved[name]
-                )
-                if name in x
-                else moved[name]
-                for name, s in stats.items()
-            }
+            # every new group starts as a copy of its parent, exact (not (s − x) + x); the few
+            # that drew another cell are rebuilt: ``rows [M]``, from their parents ``src [M]``
+            n_ci, stats = n_ci.index_select(0, parent), stats_rows(stats, parent)
             concepts, positions = (
                 concepts.index_select(0, parent),
                 positions.index_select(0, parent),
             )
-            concepts[:, m], positions[:, m] = new_c, new_i
+            concepts[:, m], positions[:, m] = cell // model.K, cell % model.K
+            rows = (cell != old.index_select(0, parent)).nonzero().squeeze(-1)
+            src = parent.index_select(0, rows)
+            new_c, new_i = concepts[rows, m], positions[rows, m]
+            moved_ci, moved = model.assign(
+                out_ci.index_select(0, src), stats_rows(out_stats, src), x, new_c, new_i
+            )
+            n_ci.index_copy_(0, rows, moved_ci)
+            # a component whose own slot is the old one keeps its statistics exactly too
+            same = {
+                "C": new_c == old_c.index_select(0, src),
+                "i": new_i == old_i.index_select(0, src),
+            }
+            for name in x:
+                parents = {key: t.index_select(0, rows) for key, t in stats[name].items()}
+                kept = where_rows(same[attach[name]], parents, moved[name])
+                for key, t in stats[name].items():
+                    t.index_copy_(0, rows, kept[key])
     concepts, positions = concepts.index_select(0, group), positions.index_select(0, group)
     n_ci, stats = n_ci.index_select(0, group), stats_rows(stats, group)
     lineages: Lineages | None = None  # after split-merge: copies may have parted
