@@ -94,6 +94,40 @@ def categorical_cdf(cdf: Tensor, generator: torch.Generator, num: int | None = N
     return index.squeeze(-1) if num is None else index
 
 
+def inverse_cdf_rows(cdf: Tensor, rows: Tensor, uniforms: Tensor, likely: Tensor) -> Tensor:
+    """:func:`inverse_cdf` of uniform ``uniforms[n]`` (``[N, 1]``) in row ``rows[n]`` of ``cdf
+    [U, M]``: ``[N]`` long, the categories of ``inverse_cdf(cdf[rows], uniforms)``.
+
+    ``likely [U]`` is a guess of each row's category (a Gibbs move's current cell): a uniform
+    that falls in the guessed bin, ``F[g−1] <= u F[M−1] < F[g]``, is that category (the first
+    ``m`` with ``F[m] > u F[M−1]``) without a search, so the ``[N, M]`` rows are gathered and
+    searched only for the others.
+    """
+    scaled = uniforms.squeeze(-1) * cdf[:, -1].index_select(0, rows)  # u F[M-1], as there
+    guess = likely.unsqueeze(-1)
+    upper = cdf.gather(-1, guess).squeeze(-1)
+    lower = cdf.gather(-1, (guess - 1).clamp_(min=0)).squeeze(-1)
+    lower = torch.where(likely > 0, lower, torch.full_like(lower, -torch.inf))
+    inside = (upper.index_select(0, rows) > scaled) & (lower.index_select(0, rows) <= scaled)
+    choice = likely.index_select(0, rows)
+    if not bool(inside.all()):
+        other = (~inside).nonzero().squeeze(-1)
+        searched = cdf.index_select(0, rows.index_select(0, other))
+        choice[other] = inverse_cdf(searched, uniforms.index_select(0, other)).squeeze(-1)
+    return choice
+
+
+def categorical_cdf_rows(
+    cdf: Tensor, rows: Tensor, likely: Tensor, generator: torch.Generator
+) -> Tensor:
+    """One draw from row ``rows[n]`` of ``cdf [U, M]`` for every ``n`` (:func:`inverse_cdf_rows`
+    with the guesses ``likely [U]``): ``[N]``, the same uniforms and categories as
+    ``categorical_cdf(cdf[rows], generator)``."""
+    shape = (rows.shape[0], 1)
+    u = torch.rand(shape, generator=generator, device=cdf.device, dtype=cdf.dtype)
+    return inverse_cdf_rows(cdf, rows, u, likely)
+
+
 def categorical(logits: Tensor, generator: torch.Generator, num: int | None = None) -> Tensor:
     """Draws from ``softmax(logits)`` per row: ``[*B, M]`` -> ``[*B]`` (``num=None``) or
     ``[*B, num]`` (independent draws), by the inverse CDF of ``exp(logits − max)``."""

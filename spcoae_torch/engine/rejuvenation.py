@@ -65,7 +65,7 @@ from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.observation_log import ObservationLog
 from spcoae_torch.engine.particles import History, Lineages, ParticleState, stats_rows
 from spcoae_torch.models.base import first_rows, unique_rows
-from spcoae_torch.rng import categorical_cdf, shifted_exp
+from spcoae_torch.rng import categorical_cdf_rows, shifted_exp
 
 #: The defaults of ``--rejuvenate-window``, ``--rejuvenate-every`` and
 #: ``--rejuvenate-split-merge``, chosen from benchmarks/rejuvenation.py: at 0.4 m on two
@@ -158,9 +158,11 @@ def rejuvenate(
     particle draws its own cell from its group's row with its own uniform (the same draws as
     the per-particle :func:`gibbs_site`), and the new groups are the distinct (group, cell)
     pairs; a group keeps its statistics exactly when it draws its old cell, otherwise it gets
-    ``model.assign`` of the new cell; a site at which every group draws its old cell changes
-    nothing (no statistics are rebuilt). The groups grow as copies part, at most to R; the R
-    particles' tensors are gathered once at the end.
+    ``model.assign`` of the new cell; the draws test each particle's uniform against its
+    group's current cell first (:func:`~spcoae_torch.rng.inverse_cdf_rows`), and a site at
+    which every particle keeps its cell changes nothing (nothing is regrouped or rebuilt).
+    The groups grow as copies part, at most to R; the R particles' tensors are gathered once
+    at the end.
     """
     if state.history is None:
         raise ValueError("rejuvenation needs every particle's own history (History)")
@@ -188,12 +190,12 @@ def rejuvenate(
             out_ci, out_stats = model.remove(n_ci, stats, x, old_c, old_i)
             logits = model.log_joint(out_ci, out_stats, x).flatten(-2)  # [U, L K]
             cdf = shifted_exp(logits).cumsum_(-1)
-            choice = categorical_cdf(cdf.index_select(0, group), generator)  # [R]: a uniform each
+            old = old_c * model.K + old_i  # [U]
+            choice = categorical_cdf_rows(cdf, group, old, generator)  # [R]: a uniform each
+            if torch.equal(choice, old.index_select(0, group)):
+                continue  # every particle drew its old cell (no group split): nothing changes
             pairs, group = torch.unique(group * cells + choice, return_inverse=True)
             parent, cell = pairs // cells, pairs % cells
-            old = old_c * model.K + old_i  # [U]
-            if len(pairs) == len(old) and torch.equal(cell, old):
-                continue  # every group drew its old cell (so none split): nothing changes
             # every new group starts as a copy of its parent, exact (not (s − x) + x); the few
             # that drew another cell are rebuilt: ``rows [M]``, from their parents ``src [M]``
             n_ci, stats = n_ci.index_select(0, parent), stats_rows(stats, parent)
