@@ -563,10 +563,14 @@ class GibbsSampler:
         return accept
 
     def _counts(self, concepts: Tensor, positions: Tensor) -> Tensor:
-        """``n_ci [B, L, K]`` of assignments ``[B, N]``."""
+        """``n_ci [B, L, K]`` of assignments ``[B, N]``: one ``scatter_add`` of ones (whole
+        numbers, so the same floats as summing one-hot rows, without the ``[B, N, L K]``
+        one-hot tensor)."""
         L, K = self.model.L, self.model.K
-        cells = torch.nn.functional.one_hot(concepts * K + positions, L * K).to(self.dtype)
-        return cells.sum(1).view(-1, L, K)
+        cells = concepts * K + positions
+        ones = torch.ones((), dtype=self.dtype, device=cells.device).expand(cells.shape)
+        flat = torch.zeros(cells.shape[0], L * K, dtype=self.dtype, device=cells.device)
+        return flat.scatter_add_(1, cells, ones).view(-1, L, K)
 
     def sweep(self) -> None:
         """One Gibbs sweep, then :attr:`split_merge_per_sweep` split-merge proposals per chain,
