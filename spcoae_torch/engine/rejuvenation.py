@@ -72,8 +72,11 @@ from spcoae_torch.rng import categorical_cdf_rows, shifted_exp
 #: generated homes (211 and 256 observations, 3 orders each, R = 1000) one sweep over 20 sites
 #: every 5 steps (4 sites per step) lifts the final ARI of C from 0.91 / 0.93 (the paper's
 #: filter) to 0.999 / 0.977 and the particles' mean log joint by 42 / 36 nats, as much as 40
-#: sites per step do, at about twice the time of a step. Split-merge proposals per particle
-#: cost about ten filter steps each and are off by default.
+#: sites per step do. In Experiment I at 0.4 m (``ig-cost``, five homes x 10 trials) it ends at
+#: ARI C / i 0.965 / 0.941 (the paper's filter 0.945 / 0.919, one site per step 0.949 / 0.930)
+#: at 2.4x the time of a whole step. One split-merge proposal per particle and rejuvenation
+#: reaches 0.975 / 0.963, within 0.01 of the batch posterior, at 3.9x; it is off by default
+#: (docs/results/experiment1.md).
 DEFAULT_WINDOW = 20
 DEFAULT_EVERY = 5
 DEFAULT_SPLIT_MERGE = 0
