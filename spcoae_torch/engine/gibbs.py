@@ -452,43 +452,55 @@ class GibbsSampler:
         log_q = torch.zeros(B, device=dev, dtype=dtype)
         groups = torch.zeros(B, N, dtype=torch.long, device=dev)  # 0: a's group, 1: b's
 
-        def predict(n: Tensor, valid: Tensor) -> Tensor:
+        def predict(n: Tensor, ok: Mapping[str, Tensor]) -> Tensor:
             """Log predictive ``[B, 3]`` of observation ``n [B]`` under the three groups
-            (0 where not ``valid`` or the modality is absent)."""
+            (0 where ``ok[name] [B]`` is false: not valid, or the modality absent)."""
             lp = torch.zeros(B, 3, device=dev, dtype=dtype)
             for c in comps:
-                ok = valid & self.present[c.name][n]
-                pred = c.log_predictive(scratch[c.name], self.values[c.name][n])
-                lp = lp + torch.where(ok.unsqueeze(-1), pred, 0.0)
+                pred = c.log_predictive(scratch[c.name], self.values[c.name].index_select(0, n))
+                lp = lp + torch.where(ok[c.name].unsqueeze(-1), pred, 0.0)
             return lp
 
-        def insert(n: Tensor, group: Tensor, valid: Tensor) -> None:
-            """Add observation ``n [B]`` to ``group [B]`` and to the merged group."""
+        def insert(
+            n: Tensor, group: Tensor, ok: Mapping[str, Tensor], other_n: Tensor, valid: Tensor
+        ) -> None:
+            """Add observation ``n [B]`` (other index ``other_n [B]``) to ``group [B]`` and to
+            the merged group."""
             nonlocal alloc
             merged = torch.full_like(group, 2)
             for c in comps:
-                x = self.values[c.name][n]
-                ok = valid & self.present[c.name][n]
+                x = self.values[c.name].index_select(0, n)
                 s = scratch[c.name]
-                scratch[c.name] = where_rows(ok, c.update(c.update(s, x, group), x, merged), s)
-            index = group * S_other + other[rows, n]
+                updated = c.update(c.update(s, x, group), x, merged)
+                scratch[c.name] = where_rows(ok[c.name], updated, s)
+            index = group * S_other + other_n
             onehot = torch.nn.functional.one_hot(index, 2 * S_other).to(dtype)
             alloc = alloc + (onehot * valid.unsqueeze(-1)).view(B, 2, S_other)
 
+        def observed(n: Tensor, valid: Tensor) -> dict[str, Tensor]:
+            return {c.name: valid & self.present[c.name][n] for c in comps}
+
         everyone = possible
-        lp = predict(a, everyone)
+        lp = predict(a, observed(a, everyone))
         marginal = marginal + lp * lp.new_tensor([1.0, 0.0, 1.0])
-        insert(a, torch.zeros_like(a), everyone)
-        lp = predict(b, everyone)
+        insert(a, torch.zeros_like(a), observed(a, everyone), other[rows, a], everyone)
+        lp = predict(b, observed(b, everyone))
         marginal = marginal + lp * lp.new_tensor([0.0, 1.0, 1.0])
-        insert(b, torch.ones_like(b), everyone)
+        insert(b, torch.ones_like(b), observed(b, everyone), other[rows, b], everyone)
         groups[rows, b] = 1
         a_over_L, g_over_K = model.prior.alpha / L, model.prior.gamma / K
+        # the members in their allocation order, gathered once: [B, width] each
+        ordered = order[:, :width]
+        valid_all = torch.arange(width, device=dev) < count.unsqueeze(-1)
+        z_all, other_all = z.gather(1, ordered), other.gather(1, ordered)
+        present_all = {c.name: self.present[c.name][ordered] for c in comps}
+        groups_all = groups.gather(1, ordered)  # kept where a column is past a chain's count
         for j in range(width):
-            n = order[:, j]
-            valid = j < count
-            lp = predict(n, valid)
-            same = alloc[rows, :, other[rows, n]]  # [B, 2]: allocated, same other label
+            n, valid, other_n = ordered[:, j], valid_all[:, j], other_all[:, j]
+            ok = {name: valid & present[:, j] for name, present in present_all.items()}
+            lp = predict(n, ok)
+            # allocated so far with the same other label: [B, 2]
+            same = alloc.gather(2, other_n.view(B, 1, 1).expand(B, 2, 1)).squeeze(-1)
             T = alloc.sum(-1)
             if kind == "i":  # (t_{C_n, k} + γ/K); the denominators are equal
                 prior = torch.log(same + g_over_K)
@@ -501,15 +513,16 @@ class GibbsSampler:
             log_p = torch.log_softmax(prior + lp[:, :2], -1)
             u = torch.rand(B, generator=g, device=dev, dtype=dtype)
             drawn = (u >= log_p[:, 0].exp()).long()
-            actual = (z[rows, n] == target).long()
+            actual = (z_all[:, j] == target).long()
             group = torch.where(split, drawn, actual)
             log_q = log_q + torch.where(valid, log_p.gather(-1, group.unsqueeze(-1))[:, 0], 0.0)
             chosen = lp.gather(-1, group.unsqueeze(-1))[:, 0]
             marginal[:, 0] += torch.where(valid & (group == 0), chosen, 0.0)
             marginal[:, 1] += torch.where(valid & (group == 1), chosen, 0.0)
             marginal[:, 2] += lp[:, 2]
-            insert(n, group, valid)
-            groups[rows, n] = torch.where(valid, group, groups[rows, n])
+            insert(n, group, ok, other_n, valid)
+            groups_all[:, j] = torch.where(valid, group, groups_all[:, j])
+        groups.scatter_(1, ordered, groups_all)
 
         # the proposed labels: split: b's group to the fresh slot; merge: everything to za
         involved = member.clone()
