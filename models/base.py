@@ -168,9 +168,8 @@ def add_to_slot(t: Tensor, slot: Tensor, value: Tensor | float, *, event_dims: i
     src = torch.as_tensor(value, dtype=t.dtype, device=t.device)
     if src.dim():
         src = src.unsqueeze(src.dim() - event_dims)  # [*B, R|1, 1, *E]
-    if t.shape[: slot.dim()] != slot.shape:
-        t = t.expand(*slot.shape, *inner)
-    return t.scatter_add(slot.dim(), index, src.expand(*slot.shape, 1, *event))
+    out = t.expand(*slot.shape, *inner)  # a view: t's leading dims broadcast against slot's
+    return out.scatter_add(slot.dim(), index, src.expand(*slot.shape, 1, *event))
 
 
 def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:

@@ -22,6 +22,7 @@ through those counts.
 from __future__ import annotations
 
 import contextlib
+import math
 from collections.abc import Iterator
 
 import torch
@@ -67,6 +68,14 @@ def inverse_cdf(cdf: Tensor, uniforms: Tensor) -> Tensor:
     return index.clamp_(max=cdf.shape[-1] - 1)
 
 
+def bin_edges(cdf: Tensor, m: Tensor, *, below_first: float) -> tuple[Tensor, Tensor]:
+    """``(F[m−1], F[m])`` of categories ``m [*B, k]`` (long) under ``cdf [*B, M]``, with
+    ``below_first`` as ``F[−1]`` (the lower edge of category 0)."""
+    upper = cdf.gather(-1, m)
+    lower = cdf.gather(-1, (m - 1).clamp_(min=0))
+    return torch.where(m > 0, lower, torch.full_like(lower, below_first)), upper
+
+
 def inverse_cdf_remainder(cdf: Tensor, uniforms: Tensor) -> tuple[Tensor, Tensor]:
     """:func:`inverse_cdf` of ``uniforms [*B, 1]`` (one per row) and what is left of each.
 
@@ -76,8 +85,7 @@ def inverse_cdf_remainder(cdf: Tensor, uniforms: Tensor) -> tuple[Tensor, Tensor
     the draw of one uniform from the product categorical flattened in (first, second) order.
     """
     m = inverse_cdf(cdf, uniforms)  # [*B, 1]
-    upper = cdf.gather(-1, m)
-    lower = torch.where(m > 0, cdf.gather(-1, (m - 1).clamp_(min=0)), torch.zeros_like(upper))
+    lower, upper = bin_edges(cdf, m, below_first=0.0)
     v = (uniforms * cdf[..., -1:] - lower) / (upper - lower)
     return m.squeeze(-1), v.clamp_(0.0, 1.0 - torch.finfo(v.dtype).eps)
 
@@ -104,10 +112,9 @@ def inverse_cdf_rows(cdf: Tensor, rows: Tensor, uniforms: Tensor, likely: Tensor
     searched only for the others.
     """
     scaled = uniforms.squeeze(-1) * cdf[:, -1].index_select(0, rows)  # u F[M-1], as there
-    guess = likely.unsqueeze(-1)
-    upper = cdf.gather(-1, guess).squeeze(-1)
-    lower = cdf.gather(-1, (guess - 1).clamp_(min=0)).squeeze(-1)
-    lower = torch.where(likely > 0, lower, torch.full_like(lower, -torch.inf))
+    lower, upper = (
+        e.squeeze(-1) for e in bin_edges(cdf, likely.unsqueeze(-1), below_first=-math.inf)
+    )
     inside = (upper.index_select(0, rows) > scaled) & (lower.index_select(0, rows) <= scaled)
     choice = likely.index_select(0, rows)
     if not bool(inside.all()):

@@ -11,26 +11,30 @@ import torch
 from spcoae_torch.rng import categorical_cdf, categorical_cdf_rows, inverse_cdf, inverse_cdf_rows
 
 
-def rows_with_empty_bins(U: int, M: int, generator: torch.Generator) -> torch.Tensor:
-    """``[U, M]`` CDFs of integer weights 0-3 (many bins of weight zero), each row > 0."""
-    weights = torch.randint(0, 4, (U, M), generator=generator).double()
+def rows_with_empty_bins(
+    U: int, M: int, generator: torch.Generator, dtype: torch.dtype = torch.float64
+) -> torch.Tensor:
+    """``[U, M]`` CDFs of random weights, a third of them zero (empty bins), each row > 0."""
+    weights = torch.rand(U, M, generator=generator, dtype=dtype)
+    weights = torch.where(weights < 1 / 3, 0.0, weights)
     weights[:, M // 2] += 1.0
     return weights.cumsum(-1)
 
 
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
 @pytest.mark.parametrize("seed", range(6))
-def test_the_draws_of_the_gathered_rows_whatever_the_guess(seed):
+def test_the_draws_of_the_gathered_rows_whatever_the_guess(seed, dtype):
     g = torch.Generator().manual_seed(seed)
     U, M, N = 7, 12, 400
-    cdf = rows_with_empty_bins(U, M, g)
+    cdf = rows_with_empty_bins(U, M, g, dtype)
     rows = torch.randint(0, U, (N,), generator=g)
     guesses = [
         torch.randint(0, M, (U,), generator=g),  # mostly wrong
         torch.zeros(U, dtype=torch.long),  # the first bin
         torch.full((U,), M - 1),  # the last bin
-        (cdf.diff(dim=-1, prepend=torch.zeros(U, 1)) == 0).long().argmax(-1),  # empty bins
+        (cdf.diff(dim=-1, prepend=cdf.new_zeros(U, 1)) == 0).long().argmax(-1),  # empty bins
     ]
-    u = torch.rand(N, 1, generator=g, dtype=torch.float64)
+    u = torch.rand(N, 1, generator=g, dtype=dtype)
     expected = inverse_cdf(cdf[rows], u).squeeze(-1)
     right = torch.zeros(U, dtype=torch.long)
     right[rows] = expected  # the draw of one of the row's uniforms: right for many
@@ -52,9 +56,10 @@ def test_uniforms_on_the_bin_edges():
         assert torch.equal(inverse_cdf_rows(cdf, rows, u, likely), expected), guess
 
 
-def test_the_generator_is_used_as_categorical_cdf_uses_it():
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_the_generator_is_used_as_categorical_cdf_uses_it(dtype):
     g = torch.Generator().manual_seed(3)
-    cdf = rows_with_empty_bins(5, 9, g)
+    cdf = rows_with_empty_bins(5, 9, g, dtype)
     rows = torch.randint(0, 5, (300,), generator=g)
     likely = torch.randint(0, 9, (5,), generator=g)
     g1, g2 = torch.Generator().manual_seed(11), torch.Generator().manual_seed(11)

@@ -156,23 +156,23 @@ def test_the_move_on_distinct_histories_is_the_move_on_every_particle(window):
     assert torch.equal(grouped.n_ci, n_ci)
     for name in stats:
         for key in stats[name]:
-            torch.testing.assert_close(
-                grouped.stats[name][key], stats[name][key], rtol=0, atol=1e-9
-            )
+            assert torch.equal(grouped.stats[name][key], stats[name][key]), (name, key)
     assert torch.equal(g1.get_state(), g2.get_state())
 
 
 def test_sites_where_no_particle_moves_and_sites_where_some_do():
     # Four far-apart places, each heard with its own word: at most sites every particle
     # keeps its cell (the grouped move skips those), at some a few change; both kinds
-    # must give what the plain move gives.
+    # must give what the plain move gives, to the bit. Positions with all 53 bits, so that
+    # (s - x) + x is not s (the keep rule is needed), and every third observation without
+    # words (a component unobserved at a site).
     g = torch.Generator().manual_seed(0)
-    centres = torch.tensor([[0.0, 0.0], [6.0, 0.0], [0.0, 6.0], [6.0, 6.0]])
-    data = []
+    centres = torch.tensor([[0.0, 0.0], [6.0, 0.0], [0.0, 6.0], [6.0, 6.0]], dtype=torch.float64)
+    pf = ParticleFilter(paper_model(), 300, seed=1, rejuvenate=1, rejuvenate_every=100)
     for n in range(40):
-        x = centres[n % 4] + 1.2 * torch.randn(2, generator=g)
-        data.append((x.tolist(), [["kitchen"], ["bed"], ["toilet"], ["sofa"]][n % 4]))
-    pf = run(ParticleFilter(paper_model(), 300, seed=1, rejuvenate=1, rejuvenate_every=100), data)
+        x = (centres[n % 4] + 1.2 * torch.randn(2, generator=g, dtype=torch.float64)).tolist()
+        words = [["kitchen"], ["bed"], ["toilet"], ["sofa"]][n % 4]
+        pf.update(Observation(position=x) if n % 3 == 2 else Observation(position=x, words=words))
     g1, g2 = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
     grouped = rejuvenate(pf.model, pf.state, pf.observation_log, g1, sweeps=2, window=20)
     moved: list[bool] = []

@@ -111,7 +111,16 @@ def test_one_uniform_draws_the_pair_of_the_flat_inverse_cdf():
 
 @pytest.mark.parametrize(
     ("shape", "event_dims", "slot_shape"),
-    [((7, 5), 0, (7,)), ((7, 5, 3), 1, (7,)), ((7, 5, 2, 2), 2, (7,)), ((7, 5, 3), 1, (4, 7))],
+    [
+        ((7, 5), 0, (7,)),
+        ((7, 5, 3), 1, (7,)),
+        ((7, 5, 2, 2), 2, (7,)),
+        ((7, 5, 3), 1, (4, 7)),
+        # batch dims in front whose sizes happen to equal the statistics' (broadcast all the same)
+        ((1, 1), 0, (1, 1)),
+        ((3, 3), 0, (3, 3)),
+        ((5, 5, 5), 1, (5, 5)),
+    ],
 )
 def test_add_to_slot_is_the_one_hot_sum(shape, event_dims, slot_shape):
     g = torch.Generator().manual_seed(0)

@@ -39,7 +39,8 @@ benchmarks/rejuvenation.py (see :data:`DEFAULT_WINDOW`). ``split_merge`` adds, a
 sweeps, Metropolis-Hastings split-merge proposals over the whole history (the batch
 posterior's, :meth:`~spcoae_torch.engine.gibbs.GibbsSampler.split_merge`, each particle its
 own), for the modes single sites cannot leave (two places in one concept and one position
-distribution); they cost about ten filter steps per proposal, so they are off by default.
+distribution); a proposal of every particle costs about 50 filter updates at the
+benchmark's scale (about 8 whole steps of Experiment I at 0.4 m), so they are off by default.
 
 Each particle keeps its own history (:class:`~spcoae_torch.engine.particles.History`; the
 genealogy cannot represent moved histories) and the filter keeps the observations' encoded
@@ -73,10 +74,11 @@ from spcoae_torch.rng import categorical_cdf_rows, shifted_exp
 #: every 5 steps (4 sites per step) lifts the final ARI of C from 0.91 / 0.93 (the paper's
 #: filter) to 0.999 / 0.977 and the particles' mean log joint by 42 / 36 nats, as much as 40
 #: sites per step do. In Experiment I at 0.4 m (``ig-cost``, five homes x 10 trials) it ends at
-#: ARI C / i 0.965 / 0.941 (the paper's filter 0.945 / 0.919, one site per step 0.949 / 0.930)
-#: at 2.4x the time of a whole step. One split-merge proposal per particle and rejuvenation
-#: reaches 0.975 / 0.963, within 0.01 of the batch posterior, at 3.9x; it is off by default
-#: (docs/results/experiment1.md).
+#: ARI C / i 0.965 / 0.941 (the paper's filter 0.945 / 0.919, one site per step 0.949 / 0.930);
+#: one split-merge proposal per particle and rejuvenation reaches 0.975 / 0.963, within 0.01
+#: of the batch posterior. A whole step of those runs (10 of them per setting, one worker)
+#: takes 2.4x the paper's filter's with the default and 3.9x with split-merge, which is off by
+#: default (docs/results/experiment1.md).
 DEFAULT_WINDOW = 20
 DEFAULT_EVERY = 5
 DEFAULT_SPLIT_MERGE = 0
@@ -184,7 +186,6 @@ def rejuvenate(
     positions = state.history.positions.index_select(0, first)
     n_ci, stats = state.n_ci.index_select(0, first), stats_rows(state.stats, first)
     cells = model.L * model.K
-    attach = {c.name: c.attach for c in model.components}
     for _ in range(sweeps):
         shuffle = torch.randperm(len(sites), generator=generator, device=generator.device)
         for m in sites[shuffle.cpu()].tolist():
@@ -219,10 +220,12 @@ def rejuvenate(
                 "C": new_c == old_c.index_select(0, src),
                 "i": new_i == old_i.index_select(0, src),
             }
-            for name in x:
-                parents = {key: t.index_select(0, rows) for key, t in stats[name].items()}
-                kept = where_rows(same[attach[name]], parents, moved[name])
-                for key, t in stats[name].items():
+            for c in model.components:
+                if c.name not in x:
+                    continue  # unobserved here: the parent's statistics, unchanged
+                parents = {key: t.index_select(0, rows) for key, t in stats[c.name].items()}
+                kept = where_rows(same[c.attach], parents, moved[c.name])
+                for key, t in stats[c.name].items():
                     t.index_copy_(0, rows, kept[key])
     concepts, positions = concepts.index_select(0, group), positions.index_select(0, group)
     n_ci, stats = n_ci.index_select(0, group), stats_rows(stats, group)

@@ -137,6 +137,16 @@ def test_scores_are_one_per_candidate(planner, setting, A):
         assert torch.isfinite(result.information_gain).all()
 
 
+@pytest.mark.parametrize("A", [5, 1])
+def test_scores_before_the_first_observation(planner, A):
+    # a fresh state: every particle alike, every slot empty (shapes of size 1 meet here)
+    model = tiny_model()
+    state = ParticleFilter(model, 40, seed=0, dtype=DTYPE).state
+    batch = {"position": CANDIDATES[:A]}
+    result = scores(planner, model, state, batch, torch.ones(A, dtype=DTYPE))
+    assert result.utilities.shape == (A,) and not torch.isnan(result.utilities).any()
+
+
 def test_select_skips_visited_candidates(planner, setting):
     model, state, weights, candidates, cost = setting
     utilities = scores(planner, model, state, candidates, cost, weights=weights).utilities
