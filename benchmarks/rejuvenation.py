@@ -36,7 +36,7 @@ from spcoae_torch.observation import Observation
 #: (sweeps, window, every, split-merge) of the time table; (0, -, -, 0) is the paper's filter.
 SETTINGS = [(0, 0, 1, 0)] + [(s, w, 1, 0) for s in (1, 2) for w in (10, 20, 50)]
 SETTINGS += [(1, DEFAULT_WINDOW, DEFAULT_EVERY, 0), (1, 10, 10, 0), (2, 20, 10, 0)]
-SETTINGS += [(1, 10, 10, 1), (1, DEFAULT_WINDOW, DEFAULT_EVERY, 1)]
+SETTINGS += [(1, 10, 10, 1), (1, DEFAULT_WINDOW, 10, 1), (1, DEFAULT_WINDOW, DEFAULT_EVERY, 1)]
 
 
 def learned(n: int, R: int, device: torch.device, dtype: torch.dtype, setting) -> ParticleFilter:
