@@ -9,7 +9,8 @@ Rows (``--json`` prints them as a JSON list; each row has its parameters and ``m
   pseudo-utterance (the generic path: a bag of words has no small support);
 - Algorithm 3 (``entropy``) at R = 100 beside Algorithm 2 at the same settings;
 - EPIG (``epig``, exact, one word) at A = 150, R = 1000: against every candidate as a target
-  (T = 150, the default), a fixed random subset of 32, and 16 with ``prune=1e-2``;
+  (T = 150, the default), a fixed random subset of 32, and 16 with ``prune=1e-2``; and in the
+  sample mode at Experiment II scale (multiword pseudo-utterances, every candidate a target);
 - with vision (``VisionFeatures``, 1000 classes, sparse GoogLeNet-like images), the SIGVerse
   teaching mode's scale, A = 160: the IG drawing pseudo-images per particle
   (``sampler="component"``) against the pooled sampler, at R = 100, 300, 1000;
@@ -239,6 +240,12 @@ def rows_for(device: torch.device, repeats: int, sweep: bool) -> list[dict[str, 
         rows.append(
             time_row(planner, "epig", mode, 1, **epig, device=device, repeats=few, cache=cache)
         )
+    rows.append(
+        time_row(
+            ExpectedPredictiveInformationGain("sample"), "epig", "sample (T = 53)", 2, **exp2,
+            device=device, repeats=few, cache=cache,
+        )
+    )  # fmt: skip
     for R, planner, mode in [
         (100, InformationGain(sampler="component"), "sample (Component.sample)"),
         (100, InformationGain(sampler="pooled"), "sample (pooled)"),

@@ -159,6 +159,27 @@ class BagOfWords(Component):
         numerator = (torch.lgamma(a + xl) - torch.lgamma(a)).sum(-1)
         return numerator - self._log_rising(total + G * self.beta, words.unsqueeze(-1))
 
+    def log_predictive_after(self, stats: Stats, rows: Tensor, added: Tensor, x: Tensor) -> Tensor:
+        """:meth:`Component.log_predictive_after` on the words of each bag ``x [N, G]`` only
+        (``W`` of them at most, not the ``G`` of the vocabulary), with no updated copy of the
+        counts: with ``t_ug`` the counts of row ``u``, ``a`` the added bag and ``t_u = Σ_g
+        t_ug``, ``Σ_{g ∈ x} x_g log(t_ug + a_g + β) − |x| log(t_u + |a| + G β)`` (``"paper"``)
+        or ``Σ_{g ∈ x} [log Γ(t_ug + a_g + β + x_g) − log Γ(t_ug + a_g + β)] − log Γ(t_u + |a| +
+        G β + |x|) + log Γ(t_u + |a| + G β)`` (``"polya"``): ``[N, Q]``."""
+        counts = self._pad(stats["counts"])[:, 0]  # [P, G]
+        added, x = self._pad(added), self._pad(x)
+        G = self.vocabulary_size
+        width = int((x > 0).sum(-1).max()) if x.numel() else 0
+        words = x.topk(width, -1).indices  # [N, W]: each bag's words (then zero counts)
+        x_w, a_w = x.gather(1, words), added.gather(1, words)  # [N, W]
+        base = counts[rows.unsqueeze(-1), words.unsqueeze(1)] + a_w.unsqueeze(1) + self.beta
+        total = counts.sum(-1)[rows] + added.sum(-1, keepdim=True) + G * self.beta  # [N, Q]
+        length = x.sum(-1, keepdim=True)  # [N, 1]
+        if self.predictive == "paper":
+            return (x_w.unsqueeze(1) * base.log()).sum(-1) - torch.xlogy(length, total)
+        numerator = (torch.lgamma(base + x_w.unsqueeze(1)) - torch.lgamma(base)).sum(-1)
+        return numerator - self._log_rising(total, length)
+
     def _log_normaliser(self, total: Tensor) -> Tensor:
         """``log(t_l + G β)`` per slot, ``[R, L]``, the normaliser of the plug-in product's
         ``log W_lg = log(t_lg + β) − log(t_l + G β)`` (Appendix A.4), computed per slot rather

@@ -81,6 +81,20 @@ class Component(ABC):
     def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         """Add ``x [*B, R|1, *event]`` to slot ``slot [*B, R]`` of each particle."""
 
+    def log_predictive_after(self, stats: Stats, rows: Tensor, added: Tensor, x: Tensor) -> Tensor:
+        """``log p(x[n] | slot rows[n, q] ∪ added[n])``: the log predictive of ``x [N, *event]``
+        under the one-slot particles ``stats [P, 1, ...]`` picked by ``rows [N, Q]`` (long,
+        in ``[0, P)``) once ``added [N, *event]`` is in them: ``[N, Q]``. The planners'
+        one-step look-ahead (EPIG's second answer). The default gathers the ``N Q`` rows and
+        calls :meth:`update` and :meth:`log_predictive`; a component may compute it without
+        those copies (a bag of words: only the words of ``x``)."""
+        N, Q = rows.shape
+        flat = rows.flatten()
+        picked = {key: t.index_select(0, flat) for key, t in stats.items()}  # [N Q, 1, ...]
+        zeros = torch.zeros(N * Q, dtype=torch.long, device=rows.device)
+        updated = self.update(picked, added.repeat_interleave(Q, 0), zeros)
+        return self.log_predictive(updated, x.repeat_interleave(Q, 0))[:, 0].reshape(N, Q)
+
     def remove(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         """Take ``x [*B, R|1, *event]`` out of slot ``slot [*B, R]`` of each particle: the
         exact inverse of :meth:`update` for the same value and slot (the downdate of the

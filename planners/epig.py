@@ -74,21 +74,29 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   the updated pair depend on a triple only through ``m*``); memory ``O(N_c T max(M, V) +
   A_c U T V + A_c T V²)`` per chunk of candidates, chunked to ``max_elements`` (the target
   tables ``[T, D, L, K]`` are held whole).
-- ``mode="sample"`` (multiword sentences, no finite support): for every candidate, ``J`` draws
-  per distinct particle (weight ``w_r / J``) of the cell and ``S_a ~ p_r(·, · | x_a)``
-  (through ``Component.sample``), one target ``t`` drawn uniformly, and
-  ``S_t ~ p_r(S_t | x_t; cell, S_a)`` (the unit from ``π'_t``, then ``Component.sample`` of
-  the updated slot). Each draw adds ``log P(s_a, s_t) − log P(s_a) − log P(s_t)`` with the
-  three mixtures summed exactly over the kept triples: ``P(s_t) = Σ_n μ_n [Q_n(t, s_t) +
-  π'_{n,t}[m*] p(s_t | m*_n)]`` (the second answer's marginal is the slot's predictive, by
-  exchangeability), so the estimate is unbiased given the particles (a draw of a left-out
-  cell counts 0: a bias of at most ``prune`` times the largest term). Cost
-  ``O(N T (L + K) + A D J (N_a M + U E))`` with ``N_a`` kept triples per candidate, ``U``
-  distinct units, ``E`` the elements of one pseudo-observation (``G`` for a bag of words).
+- ``mode="sample"`` (multiword sentences, no finite support). The kept triples of a
+  candidate are first summed into coefficients of its distinct units (:class:`UnitMixture`):
+  for each *own unit* ``u*`` (a triple's own unit) ``c(u*) = Σ_{n: u*_n = u*} μ_n`` and
+  ``C_t(u*) = Σ_n μ_n π'_{n,t}[m*]``, for each *pair* ``(u*, u)`` (the own unit and another
+  unit of the triple's particle) ``B_t(u*, u) = Σ_n μ_n Σ_{m ≠ m*: u_m = u} π'_{n,t}[m]``.
+  Then ``P(s_a) = Σ c(u*) p(s_a | u*)``, ``P(s_t) = Σ B_t(u*, u) p(s_t | u) + Σ C_t(u*)
+  p(s_t | u*)`` (the second answer's marginal is the slot's predictive, by exchangeability)
+  and ``P(s_a, s_t) = Σ B_t(u*, u) p(s_a | u*) p(s_t | u) + Σ C_t(u*) p(s_a | u*) p(s_t | u* ∪
+  s_a)``, exactly. The answers are drawn from the same tables: for every own unit, ``J`` draws
+  (weight ``c(u*) / J``, stratified by own unit) of ``S_a ~ p(· | u*)``, a target ``t``
+  uniform, the target's unit (``u`` with weight ``B_t(u*, u)``, or ``u* ∪ S_a`` with
+  ``C_t(u*)``; they sum to ``c(u*)``) and ``S_t`` from it (``Component.sample`` of the unit's
+  slot, after ``Component.update`` for ``u* ∪ S_a``). Each draw adds ``log P(s_a, s_t) −
+  log P(s_a) − log P(s_t)``: the law of ``(s_a, t, s_t)`` is that of drawing a particle, its
+  cell, ``S_a`` and ``S_t`` (the term depends on nothing else), so the estimate is unbiased
+  given the kept triples, with ``J Q_a`` draws per candidate (``Q_a <= U`` own units) rather
+  than ``J D``. Cost ``O(N T (L + K + M) + A J U (P_a + U E))`` with ``N_a`` kept triples
+  per candidate, ``P_a <= min(U², N_a M)`` pairs, ``U`` distinct units, ``E`` the elements of
+  one pseudo-observation (``G`` for a bag of words).
 - ``mode="auto"`` (default): exact when there is a finite support of at most ``max_support``
   values, else sample.
 
-``A`` candidates, ``T`` targets, ``R`` particles (``D`` distinct), ``J`` draws per particle
+``A`` candidates, ``T`` targets, ``R`` particles (``D`` distinct), ``J`` draws per own unit
 (sample mode), ``L``/``K`` slots (``M`` units), ``G`` vocabulary. The sampled modalities must
 all hang from one index (``C``, as the words, or ``i``): ``ValueError`` otherwise.
 """
@@ -102,7 +110,6 @@ from dataclasses import dataclass, fields
 import torch
 from torch import Tensor
 
-from spcoae_torch.engine.particles import stats_rows
 from spcoae_torch.models.base import Component, Stats, first_rows
 from spcoae_torch.planners.base import (
     MAX_ELEMENTS,
@@ -115,7 +122,7 @@ from spcoae_torch.planners.distinct import distinct_particles
 from spcoae_torch.planners.registry import option, register_planner
 from spcoae_torch.planners.tables import PseudoObservationTables, softmax
 from spcoae_torch.planners.travel_cost import WithTravelCost, check_eta
-from spcoae_torch.rng import categorical, finite_or_zero
+from spcoae_torch.rng import finite_or_zero
 
 MODES: tuple[str, ...] = ("auto", "exact", "sample")
 TARGETS: tuple[str, ...] = ("unvisited", "all")
@@ -151,7 +158,7 @@ class ExpectedPredictiveInformationGain(Planner):
     Args:
         mode: ``"auto"`` (default: exact when the sampled modalities have a finite support of
             at most ``max_support`` values), ``"exact"`` or ``"sample"``.
-        num_pseudo: ``J``, draws per distinct particle and candidate (sample mode).
+        num_pseudo: ``J``, draws per candidate and distinct own unit (sample mode).
         targets: ``"unvisited"`` (default: the candidates not visited, ``inputs.visited``),
             ``"all"`` candidates, or a mapping of the given modalities' names to ``[T,
             *event]`` target values.
@@ -314,16 +321,6 @@ class Triples:
         n, target = torch.broadcast_tensors(n, target)
         G = self.H[self.key[n], target]  # [*B, M]
         return G.scatter(-1, self.m[n].unsqueeze(-1), self.own[n, target].unsqueeze(-1))
-
-    def padded(self, values: Tensor, size: int) -> Tensor:
-        """``values [N, *rest]`` as ``[size, n_max, *rest]`` per candidate (zeros after)."""
-        counts = torch.bincount(self.a, minlength=size)
-        start = torch.cumsum(counts, 0) - counts
-        slot = torch.arange(self.a.shape[0], device=self.a.device) - start[self.a]
-        n_max = int(counts.max()) if counts.numel() else 0
-        out = values.new_zeros(size, n_max, *values.shape[1:])
-        out[self.a, slot] = values
-        return out
 
 
 class EPIGProblem:
@@ -621,98 +618,250 @@ class EPIGProblem:
         return tables.unit_sum(per_component, T * A).reshape(T, A, tables.U)
 
     def sample(self, generator: torch.Generator, J: int) -> Tensor:
-        """EPIG by ``J`` draws of ``(cell, S_a, t, S_t)`` per candidate and distinct particle."""
-        tables, D, O = self.tables, self.D, self.O
-        A = self.inputs.num_candidates
+        """EPIG by ``J`` draws of ``(S_a, t, S_t)`` per candidate and distinct own unit."""
+        tables = self.tables
+        A, U = self.inputs.num_candidates, tables.U
         out = torch.empty(A, device=tables.device, dtype=tables.dtype)
-        for a0, a1, log_post, kept in self.chunks(extra=J * D * self.M):
-            t = self.triples(a0, a1, log_post, kept)
-            size = a1 - a0
-            lookup = torch.full(kept.shape, -1, dtype=torch.long, device=kept.device)
-            lookup[kept] = torch.arange(t.a.shape[0], device=kept.device)
-            # the draws n = (a, j, d), weight w_d / J: the cell, the target, then S_a
-            cell = categorical(log_post, generator, J).permute(0, 2, 1)  # [A_c, J, D]
-            target = torch.randint(self.T, cell.shape, generator=generator, device=cell.device)
-            s_a = {
-                c.name: c.sample(
-                    self.state.stats[c.name], tables.unit_to_slot(cell // O, c), generator
-                ).flatten(0, 2)
-                for c in tables.sampled
-            }  # [N_s, *event]
-            rows = torch.arange(D, device=cell.device).expand(cell.shape).flatten()
-            a_of = torch.arange(size, device=cell.device)[:, None, None].expand(cell.shape)
-            a_of, target, cell = a_of.flatten(), target.flatten(), cell.flatten()
-            n = lookup[a_of, rows, cell]  # the draw's triple (-1: pruned, weight 0)
-            G = t.logits(n.clamp(min=0), target)  # [N_s, M]
-            unit = categorical(G, generator)  # the target's unit, from π'_t
-            s_t = self._second(rows, cell // O, unit, s_a, generator)
-            weight = self.weights[rows] * (n >= 0) / J
-            out[a0:a1] = self._draw_terms(t, a_of, target, s_a, s_t, weight, size)
+        # per triple: π' and its weights per pair [T, M] thrice; per candidate: its draws (at
+        # most J U) with their likelihood tables [U] and pairs (a heuristic: about U a draw)
+        sizes = dict(extra=3 * self.T * self.M, fixed=J * U * (5 * U + 8))
+        for a0, a1, log_post, kept in self.chunks(**sizes):
+            mix = UnitMixture.of(self.triples(a0, a1, log_post, kept), U, a1 - a0)
+            out[a0:a1] = self._draw_terms(mix, *self._draws(mix, J, generator))
         return out
 
-    def _second(
-        self,
-        rows: Tensor,
-        m_star: Tensor,
-        unit: Tensor,
-        s_a: dict[str, Tensor],
-        generator: torch.Generator,
-    ) -> dict[str, Tensor]:
-        """``S_t`` from unit ``unit`` of particle ``rows`` once ``s_a`` is in unit ``m_star``
-        (``Component.update``, then ``Component.sample``): ``[N_s, *event]``."""
-        stats, slot = stats_rows(self.state.stats, rows), self.tables.unit_to_slot
-        return {
-            c.name: c.sample(
-                c.update(stats[c.name], s_a[c.name], slot(m_star, c)), slot(unit, c), generator
+    def _draws(
+        self, mix: UnitMixture, J: int, generator: torch.Generator
+    ) -> tuple[Tensor, Tensor, dict[str, Tensor], dict[str, Tensor], Tensor]:
+        """``J`` draws per own unit ``q = (a, u*)`` of the chunk (weight ``c(u*) / J``):
+        ``S_a ~ p(· | u*)``, a target ``t`` uniform, the target's unit ``u`` with weight
+        ``B_t(u*, u)`` or the updated own unit ``u* ∪ S_a`` with ``C_t(u*)`` (their sum is
+        ``c(u*)``), then ``S_t`` from it. Returns ``(a_of, target, s_a, s_t, weight)``, the
+        draws ``[N_s]`` (``N_s = J Q``) and their values ``[N_s, *event]``."""
+        device = mix.c.device
+        q_of = torch.arange(mix.c.shape[0], device=device).repeat_interleave(J)  # [N_s]
+        N_s = q_of.shape[0]
+        a_of, u_star = mix.own_a[q_of], mix.own_u[q_of]
+        target = torch.randint(self.T, (N_s,), generator=generator, device=device)
+        s_a = {c.name: self._sample_units(c, u_star, generator) for c in self.tables.sampled}
+        # the target's unit: a pair (u*, u) of the draw's own unit, or the own unit updated
+        weights = torch.cat([mix.group_B[q_of, target], mix.C[q_of, target, None]], -1)
+        choice = torch.multinomial(weights, 1, generator=generator)[:, 0]  # [N_s]
+        P_q = mix.group_unit.shape[1]
+        updated, unit = choice == P_q, u_star
+        if P_q:  # else no pair (one unit per particle): always the updated own unit
+            picked = mix.group_unit[q_of].gather(1, choice.clamp(max=P_q - 1)[:, None])[:, 0]
+            unit = torch.where(updated, u_star, picked)
+        own_rows, other_rows = updated.nonzero()[:, 0], (~updated).nonzero()[:, 0]
+        s_t = {}
+        for c in self.tables.sampled:
+            value = s_a[c.name].new_empty(s_a[c.name].shape)
+            value[other_rows] = self._sample_units(c, unit[other_rows], generator)
+            value[own_rows] = self._sample_units(
+                c, unit[own_rows], generator, added=s_a[c.name][own_rows]
             )
-            for c in self.tables.sampled
-        }
+            s_t[c.name] = value
+        return a_of, target, s_a, s_t, mix.c[q_of] / J
+
+    def _sample_units(
+        self,
+        component: Component,
+        units: Tensor,
+        generator: torch.Generator,
+        added: Tensor | None = None,
+    ) -> Tensor:
+        """One value of ``component`` from each distinct unit ``units [N]`` (its slot's
+        predictive; with ``added [N, *event]`` in the slot first, ``Component.update``):
+        ``[N, *event]``."""
+        index = self.tables.unit_slot[component.name]
+        slot = units if index is None else index[units]
+        unique = self.tables.slots[component.name].unique  # [U_c, 1, ...]
+        stats = {key: t.index_select(0, slot) for key, t in unique.items()}  # [N, 1, ...]
+        zeros = torch.zeros(units.shape[0], dtype=torch.long, device=units.device)
+        if added is not None:
+            stats = component.update(stats, added, zeros)
+        return component.sample(stats, zeros, generator)
 
     def _draw_terms(
         self,
-        t: Triples,
+        mix: UnitMixture,
         a_of: Tensor,
         target: Tensor,
         s_a: dict[str, Tensor],
         s_t: dict[str, Tensor],
         weight: Tensor,
-        size: int,
     ) -> Tensor:
         """``Σ_draws weight [log P(s_a, s_t) − log P(s_a) − log P(s_t)]`` per candidate
-        ``[A_c]``, the three mixtures summed over each candidate's kept triples."""
+        ``[A_c]``, the three mixtures of the candidate's kept triples summed per distinct unit
+        (:class:`UnitMixture`):
+
+            P(s_a) = Σ_{u*} c(u*) p(s_a | u*),
+            P(s_t) = Σ_{(u*, u)} B_t(u*, u) p(s_t | u) + Σ_{u*} C_t(u*) p(s_t | u*),
+            P(s_a, s_t) = Σ_{(u*, u)} B_t(u*, u) p(s_a | u*) p(s_t | u)
+                          + Σ_{u*} C_t(u*) p(s_a | u*) p(s_t | u* ∪ s_a).
+
+        The likelihoods are scaled by each draw's largest (``s_a``: over the candidate's own
+        units; ``s_t``: over every unit it weighs), which cancels in the difference of the
+        three logarithms."""
         tables = self.tables
         N_s = a_of.shape[0]
         lik_a = tables.unit_log_likelihood(s_a, N_s)  # log p(s_a | u): [N_s, U]
         lik_t = tables.unit_log_likelihood(s_t, N_s)  # log p(s_t | u): [N_s, U]
-        per_component = {}
+        own, own_c, own_C = mix.own(a_of, target)  # [N_s, Q_max] each
+        present = own_c > 0
+        after_own = self._after(own, s_a, s_t)  # log p(s_t | u* ∪ s_a): [N_s, Q_max]
+        a_own = lik_a.gather(1, own).masked_fill_(~present, -torch.inf)
+        peak_a = finite_or_zero(a_own.amax(-1, keepdim=True))
+        peak_t = torch.maximum(
+            lik_t.masked_fill(~mix.used[a_of], -torch.inf).amax(-1, keepdim=True),
+            after_own.masked_fill(~present, -torch.inf).amax(-1, keepdim=True),
+        )
+        peak_t = finite_or_zero(peak_t)
+
+        def scaled(log_lik: Tensor, peak: Tensor) -> Tensor:  # e^{log p − peak}, at most 1
+            return (log_lik - peak).clamp_(max=0.0).exp_()
+
+        pa, pt = scaled(lik_a, peak_a), scaled(lik_t, peak_t)  # [N_s, U]
+        pa_own, pt_own, after = pa.gather(1, own), pt.gather(1, own), scaled(after_own, peak_t)
+        joint = mix.pair_sum(a_of, target, pa, pt) + (own_C * pa_own * after).sum(-1)
+        first = (own_c * pa_own).sum(-1)
+        second = (mix.unit_B[a_of, target] * pt).sum(-1) + (own_C * pt_own).sum(-1)
+        term = (joint.log() - first.log() - second.log()) * weight
+        total = torch.zeros(mix.size, device=a_of.device, dtype=term.dtype)
+        return total.index_add_(0, a_of, term)
+
+    def _after(self, units: Tensor, s_a: dict[str, Tensor], s_t: dict[str, Tensor]) -> Tensor:
+        """``log p(s_t[n] | u ∪ s_a[n])`` at the distinct units ``units [N_s, Q]`` (the own
+        units of each draw's candidate, not every unit): ``[N_s, Q]``, summed over the sampled
+        components (:meth:`~spcoae_torch.models.base.Component.log_predictive_after`)."""
+        tables = self.tables
+        total = torch.zeros(units.shape, device=units.device, dtype=tables.dtype)
         for c in tables.sampled:
+            index = tables.unit_slot[c.name]
+            slots = units if index is None else index[units]
             unique = tables.slots[c.name].unique
-            U_c = next(iter(unique.values())).shape[0]
-            zeros = torch.zeros(N_s, U_c, dtype=torch.long, device=a_of.device)
-            updated = _flat_batch(c.update(unique, s_a[c.name].unsqueeze(1), zeros), 2)
-            x = s_t[c.name].repeat_interleave(U_c, 0)  # [N_s U_c, *event]
-            per_component[c.name] = c.log_predictive(updated, x)[:, 0].reshape(N_s, U_c)
-        lik_after = tables.unit_sum(per_component, N_s)  # log p(s_t | u ∪ s_a): [N_s, U]
-        # each draw against the kept triples of its candidate
-        tri = t.padded(torch.arange(t.a.shape[0], device=a_of.device), size)[a_of]
-        valid = t.padded(torch.ones_like(t.a, dtype=torch.bool), size)[a_of]  # [N_s, n_max]
-        log_mass = t.log_mass[tri].masked_fill(~valid, -torch.inf)
-        m_star = t.m[tri]
-        u_star = t.units[tri].gather(-1, m_star.unsqueeze(-1))[..., 0]  # [N_s, n_max]
-        pi = softmax(t.logits(tri, target[:, None]))  # π'_{n, t}: [N_s, n_max, M]
-        own = pi.gather(-1, m_star.unsqueeze(-1))[..., 0]
-        others = pi.scatter(-1, m_star.unsqueeze(-1), 0.0)
-        units = t.units[tri]  # [N_s, n_max, M]
-        at_units = lik_t.gather(1, units.flatten(1)).reshape(units.shape).exp()
-        q = (others * at_units).sum(-1)  # Q_n(t, s_t)
-        p_a = lik_a.gather(1, u_star)  # log p(s_a | m*)
-        base_t, after_t = lik_t.gather(1, u_star).exp(), lik_after.gather(1, u_star).exp()
-        log_joint = torch.logsumexp(log_mass + p_a + (q + own * after_t).log(), -1)
-        log_first = torch.logsumexp(log_mass + p_a, -1)
-        log_second = torch.logsumexp(log_mass + (q + own * base_t).log(), -1)
-        term = (log_joint - log_first - log_second) * weight
-        total = torch.zeros(size, device=a_of.device, dtype=term.dtype)
-        return total.index_add_(0, a_of, torch.where(weight > 0, term, torch.zeros_like(term)))
+            total = total + c.log_predictive_after(unique, slots, s_a[c.name], s_t[c.name])
+        return total
+
+
+@dataclass(frozen=True)
+class UnitMixture:
+    """The kept triples of a chunk of candidates summed per distinct unit: the coefficients
+    of :meth:`EPIGProblem._draw_terms` and the law of :meth:`EPIGProblem._draws`.
+
+    The *own units* ``q = (a, u*)`` (a triple's own unit, per candidate) have ``c [Q]`` =
+    ``Σ_{n: u*_n = u*} μ_n`` and ``C [Q, T]`` = ``Σ_n μ_n π'_{n,t}[m*_n]``; the *pairs* ``(a,
+    u*, u)`` (the own unit and another unit of the triple's particle) have ``B [P, T]`` =
+    ``Σ_n μ_n Σ_{m ≠ m*_n: u_m = u} π'_{n,t}[m]``. Per own unit, ``Σ_u B_t(u*, u) + C_t(u*)
+    = c(u*)`` (the target weights sum to 1).
+
+    Attributes:
+        size: the chunk's candidates ``A_c``.
+        own_a, own_u: ``[Q]`` the candidate and unit of each own unit; c, C as above.
+        group_unit, group_B: ``[Q, P_q]`` and ``[Q, T, P_q]``, the pairs of each own unit
+            (``u`` and ``B``, zero after its last).
+        pair_first, pair_second, pair_B: ``[A_c, P_max]`` (twice) and ``[A_c, T, P_max]``, the
+            pairs of each candidate.
+        own_unit, own_c, own_C: ``[A_c, Q_max]`` (twice) and ``[A_c, T, Q_max]``, the own units
+            of each candidate.
+        unit_B: ``[A_c, T, U]`` ``Σ_{u*} B_t(u*, u)``, the pairs' weights per other unit.
+        used: ``[A_c, U]`` bool, the units a candidate's mixtures weigh (pairs and own).
+    """
+
+    size: int
+    own_a: Tensor
+    own_u: Tensor
+    c: Tensor
+    C: Tensor
+    group_unit: Tensor
+    group_B: Tensor
+    pair_first: Tensor
+    pair_second: Tensor
+    pair_B: Tensor
+    own_unit: Tensor
+    own_c: Tensor
+    own_C: Tensor
+    unit_B: Tensor
+    used: Tensor
+
+    @classmethod
+    def of(cls, t: Triples, U: int, size: int) -> UnitMixture:
+        N, T = t.own.shape
+        targets = torch.arange(T, device=t.own.device)
+        n = torch.arange(N, device=t.own.device)
+        pi = softmax(t.logits(n[:, None], targets))  # π'_{n,t}: [N, T, M]
+        mass = t.log_mass.exp()  # μ_n
+        u_star = t.units.gather(1, t.m[:, None])[:, 0]  # [N]
+        at_own = t.m[:, None, None].expand(N, T, 1)
+        own_pi = pi.gather(-1, at_own)[..., 0]  # [N, T]
+        others = pi.scatter(-1, at_own, 0.0)  # m ≠ m*
+        own_keys, own_of = torch.unique(t.a * U + u_star, return_inverse=True)  # (a, u*)
+        c = mass.new_zeros(own_keys.shape[0]).index_add_(0, own_of, mass)
+        C = mass.new_zeros(own_keys.shape[0], T).index_add_(0, own_of, own_pi * mass[:, None])
+        # pairs (a, u*, u): every (triple, unit) entry, the own one with weight 0
+        pair_key = ((t.a * U + u_star)[:, None] * U + t.units).flatten()  # [N M]
+        pair_keys, pair_of = torch.unique(pair_key, return_inverse=True)
+        entries = (others * mass[:, None, None]).transpose(1, 2).flatten(0, 1)  # [N M, T]
+        B = entries.new_zeros(pair_keys.shape[0], T).index_add_(0, pair_of, entries)
+        pair_a, pair_u = pair_keys // (U * U), pair_keys % U
+        group = torch.searchsorted(own_keys, pair_keys // U)  # the pair's own unit
+        own_a, own_u = own_keys // U, own_keys % U
+        Q = own_keys.shape[0]
+        unit_B = B.new_zeros(size * U, T).index_add_(0, pair_a * U + pair_u, B)
+        used = torch.zeros(size * U, dtype=torch.bool, device=B.device)
+        used[pair_a * U + pair_u] = True
+        used[own_keys] = True  # (a, u*) is a U + u*
+        return cls(
+            size=size,
+            own_a=own_a,
+            own_u=own_u,
+            c=c,
+            C=C,
+            group_unit=_padded(group, pair_u, Q),
+            group_B=_padded(group, B, Q).transpose(1, 2).contiguous(),
+            pair_first=_padded(pair_a, (pair_keys // U) % U, size),
+            pair_second=_padded(pair_a, pair_u, size),
+            pair_B=_padded(pair_a, B, size).transpose(1, 2).contiguous(),
+            own_unit=_padded(own_a, own_u, size),
+            own_c=_padded(own_a, c, size),
+            own_C=_padded(own_a, C, size).transpose(1, 2).contiguous(),
+            unit_B=unit_B.reshape(size, U, T).transpose(1, 2).contiguous(),
+            used=used.reshape(size, U),
+        )
+
+    def pair_sum(self, a: Tensor, target: Tensor, first: Tensor, second: Tensor) -> Tensor:
+        """``Σ_{(u*, u)} B_t(u*, u) first[n, u*] second[n, u]`` over the pairs of each draw's
+        candidate ``a [N_s]`` (sorted) and target ``target [N_s]``, for values per unit
+        ``first, second [N_s, U]``: ``[N_s]``. One candidate at a time (its draws are a
+        contiguous block), so the pairs' units are indexed once per candidate, not per draw."""
+        out = first.new_zeros(a.shape[0])
+        counts = torch.bincount(a, minlength=self.size).tolist()
+        start = 0
+        for candidate, count in enumerate(counts):
+            if count:
+                rows = slice(start, start + count)
+                B = self.pair_B[candidate].index_select(0, target[rows])  # [n_a, P_max]
+                B.mul_(first[rows].index_select(1, self.pair_first[candidate]))
+                B.mul_(second[rows].index_select(1, self.pair_second[candidate]))
+                out[rows] = B.sum(-1)
+            start += count
+        return out
+
+    def own(self, a: Tensor, target: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """``(u*, c, C_target)`` of the own units of candidate ``a [N_s]``: ``[N_s, Q_max]``."""
+        return self.own_unit[a], self.own_c[a], self.own_C[a, target]
+
+
+def _padded(groups: Tensor, values: Tensor, size: int) -> Tensor:
+    """``values [N, *rest]`` of rows sorted by ``groups [N]`` (in ``[0, size)``) as ``[size,
+    n_max, *rest]``, each group's rows first, zeros after."""
+    counts = torch.bincount(groups, minlength=size)
+    start = torch.cumsum(counts, 0) - counts
+    slot = torch.arange(groups.shape[0], device=groups.device) - start[groups]
+    n_max = int(counts.max()) if counts.numel() else 0
+    out = values.new_zeros(size, n_max, *values.shape[1:])
+    out[groups, slot] = values
+    return out
 
 
 def _tolerance(t: Tensor) -> float:
@@ -758,14 +907,17 @@ class EPIGOptions:
 
     epig_mode: str = option(
         "auto",
-        "exact (sums over the finite support), sample (J draws per particle), auto (exact "
+        "exact (sums over the finite support), sample (J draws per own unit), auto (exact "
         "when there is a support)",
         flag="epig-mode",
         spec="mode",
         choices=MODES,
     )
     num_pseudo: int = option(
-        10, "pseudo-observations J per particle and candidate", flag="pseudo", spec="J"
+        10,
+        "draws J per candidate and distinct own unit (the sample mode)",
+        flag="pseudo",
+        spec="J",
     )
     targets: str = option(
         "unvisited",

@@ -161,3 +161,27 @@ def test_only_empty_utterances_heard_give_empty_pseudo_utterances(predictive):
     stats = c.init_stats(2, 3, device=CPU, dtype=F64)
     draws = c.sample(stats, torch.zeros(5, 2, dtype=torch.long), torch.Generator())
     assert draws.shape == (5, 2, 2) and (draws == 0).all()
+
+
+@pytest.mark.parametrize("predictive", ["paper", "polya"])
+def test_log_predictive_after_on_the_words_of_each_bag(predictive):
+    """The bag of words' own ``log_predictive_after`` (only the words of each bag) equals the
+    generic update-then-predictive of :class:`Component` with bags of several words, repeated
+    words, an empty bag, and counts made before the vocabulary grew (narrower than the bags)."""
+    from spcoae_torch.models.base import Component
+
+    c = BagOfWords(0.3, predictive=predictive)
+    early = [c.encode(bag, device=CPU, dtype=F64) for bag in (["a", "b", "a"], ["c"])]
+    stats = c.init_stats(2, 3, device=CPU, dtype=F64)  # 2 particles, 3 slots, G = 3
+    stats = c.update(stats, c._pad(early[0]).expand(2, 3), torch.tensor([0, 1]))
+    stats = c.update(stats, early[1].expand(2, 3), torch.tensor([1, 1]))
+    bags = [["d", "a"], [], ["b", "b", "e", "a"], ["c"]]  # the vocabulary grows to 5
+    encoded = [c.encode(bag, device=CPU, dtype=F64) for bag in bags]
+    x = torch.stack([c._pad(bag) for bag in encoded])
+    added = x.roll(1, 0)
+    one_slot = {"counts": stats["counts"].reshape(6, 1, 3)}  # G = 3 < 5
+    rows = torch.tensor([[0, 1, 5], [2, 2, 3], [4, 0, 1], [5, 5, 0]])
+    result = c.log_predictive_after(one_slot, rows, added, x)
+    generic = Component.log_predictive_after(c, one_slot, rows, added, x)
+    torch.testing.assert_close(result, generic, rtol=1e-12, atol=1e-12)
+    assert bool((result[1] == 0).all())  # the empty bag: probability 1 whatever was added

@@ -226,3 +226,27 @@ def test_predictive_of_empty_slots_is_the_prior_predictive(case):
     stats = c.init_stats(2, 3, device=CPU, dtype=F64)
     lp = c.log_predictive(stats, xs[0].unsqueeze(0))
     assert torch.allclose(lp, torch.full_like(lp, float(logsumexp([case.log_evidence(c, xs[:1])]))))
+
+
+def test_log_predictive_after_is_update_then_log_predictive(case):
+    """``log_predictive_after`` (a component's own where it has one: the bag of words' on the
+    words of ``x`` only) equals picking each row, ``update`` with the added value and
+    ``log_predictive``, one (row, value) at a time."""
+    c = case.make()
+    xs = encoded(c, case.observations)
+    stats = c.init_stats(R, S, device=CPU, dtype=F64)
+    for n, x in enumerate(xs):
+        stats = c.update(stats, x.expand(R, *x.shape), torch.tensor([n % S, (n + 1) % S, 0]))
+    one_slot = {key: t.reshape(R * S, 1, *t.shape[2:]) for key, t in stats.items()}
+    rows = torch.randint(R * S, (5, 3), generator=torch.Generator().manual_seed(0))
+    added = torch.stack([xs[n % len(xs)] for n in range(5)])
+    x = torch.stack([xs[(n + 1) % len(xs)] for n in range(5)])
+    result = c.log_predictive_after(one_slot, rows, added, x)
+    expected = torch.empty(5, 3, dtype=F64)
+    zero = torch.zeros(1, dtype=torch.long)
+    for n in range(5):
+        for q in range(3):
+            row = {key: t[rows[n, q]].unsqueeze(0) for key, t in one_slot.items()}  # [1, 1, ..]
+            after = c.update(row, added[n].unsqueeze(0), zero)
+            expected[n, q] = c.log_predictive(after, x[n].unsqueeze(0))[0, 0]
+    torch.testing.assert_close(result, expected, rtol=1e-12, atol=1e-12)

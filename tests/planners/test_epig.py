@@ -130,11 +130,14 @@ def test_user_given_targets_and_unvisited_targets(setting):
 
 
 def test_sampled_epig_is_centred_on_the_exact_value(setting):
-    """Sample mode (J draws of (cell, S_a, t, S_t) per particle, exact mixtures) over 16 seeds
-    at J = 100: the mean within 4 standard errors of the exact value at every candidate."""
+    """Sample mode (J draws of (S_a, t, S_t) per own unit, exact mixtures) over 16 seeds at
+    J = 1000: the mean within 4 standard errors of the exact value at every candidate (|z| <=
+    1.3 when written). The standard error is a few % of the value: counting the own unit
+    among the target's other units reads |z| = 4.3 to 12 (the per-particle draws of before
+    at J = 100 had let it pass, |z| <= 3)."""
     _, model, pf, _, _ = setting
     exact = score(ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0), model, pf)
-    sampler = ExpectedPredictiveInformationGain("sample", 100, targets="all", prune=0.0)
+    sampler = ExpectedPredictiveInformationGain("sample", 1000, targets="all", prune=0.0)
     runs = torch.stack(
         [
             score(sampler, model, pf, generator=torch.Generator().manual_seed(seed)).utilities
