@@ -77,8 +77,9 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
 - ``mode="sample"`` (multiword sentences, no finite support). The kept triples of a
   candidate are first summed into coefficients of its distinct units (:class:`UnitMixture`):
   for each *own unit* ``u*`` (a triple's own unit) ``c(u*) = Σ_{n: u*_n = u*} μ_n`` and
-  ``C_t(u*) = Σ_n μ_n π'_{n,t}[m*]``, for each *pair* ``(u*, u)`` (the own unit and another
-  unit of the triple's particle) ``B_t(u*, u) = Σ_n μ_n Σ_{m ≠ m*: u_m = u} π'_{n,t}[m]``.
+  ``C_t(u*) = Σ_{n: u*_n = u*} μ_n π'_{n,t}[m*]``, for each *pair* ``(u*, u)`` (the own unit
+  and a unit of the triple's particle) ``B_t(u*, u) = Σ_{n: u*_n = u*} μ_n Σ_{m ≠ m*: u_m =
+  u} π'_{n,t}[m]``.
   Then ``P(s_a) = Σ c(u*) p(s_a | u*)``, ``P(s_t) = Σ B_t(u*, u) p(s_t | u) + Σ C_t(u*)
   p(s_t | u*)`` (the second answer's marginal is the slot's predictive, by exchangeability)
   and ``P(s_a, s_t) = Σ B_t(u*, u) p(s_a | u*) p(s_t | u) + Σ C_t(u*) p(s_a | u*) p(s_t | u* ∪
@@ -88,11 +89,18 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   ``C_t(u*)``; they sum to ``c(u*)``) and ``S_t`` from it (``Component.sample`` of the unit's
   slot, after ``Component.update`` for ``u* ∪ S_a``). Each draw adds ``log P(s_a, s_t) −
   log P(s_a) − log P(s_t)``: the law of ``(s_a, t, s_t)`` is that of drawing a particle, its
-  cell, ``S_a`` and ``S_t`` (the term depends on nothing else), so the estimate is unbiased
-  given the kept triples, with ``J Q_a`` draws per candidate (``Q_a <= U`` own units) rather
-  than ``J D``. Cost ``O(N T (L + K + M) + A J U (P_a + U E))`` with ``N_a`` kept triples
-  per candidate, ``P_a <= min(U², N_a M)`` pairs, ``U`` distinct units, ``E`` the elements of
-  one pseudo-observation (``G`` for a bag of words).
+  cell, ``S_a`` and ``S_t`` (the term depends on nothing else), with ``J Q_a`` draws per
+  candidate (``Q_a <= U`` own units) rather than ``J D``. The estimate is unbiased given the
+  kept triples when the sampled predictive is exchangeable (the Pólya word predictive, the
+  paper's with one word per bag, continuous components). The paper's plug-in predictive with
+  bags of several words (Experiment II's default) is not, so ``Σ C_t(u*) p(s_t | u*)`` is not
+  the marginal of the ``S_t`` drawn from ``u* ∪ S_a``, and the estimate is of the mutual
+  information plus a Kullback-Leibler term: on a review's toy state with five-word bags
+  0.2973 (J = 3000) against the exact 0.2802, the term 0.0175; with two words about 0.002
+  (the draws per particle before had the same bias, 0.2998). Cost ``O(N T (L + K + M) + A J
+  U (P_a + U E))`` with ``N_a`` kept triples per candidate, ``P_a <= min(U², N_a M)`` pairs,
+  ``U`` distinct units, ``E`` the elements of one pseudo-observation (``G`` for a bag of
+  words).
 - ``mode="auto"`` (default): exact when there is a finite support of at most ``max_support``
   values, else sample.
 
@@ -647,11 +655,10 @@ class EPIGProblem:
         # the target's unit: a pair (u*, u) of the draw's own unit, or the own unit updated
         weights = torch.cat([mix.group_B[q_of, target], mix.C[q_of, target, None]], -1)
         choice = torch.multinomial(weights, 1, generator=generator)[:, 0]  # [N_s]
-        P_q = mix.group_unit.shape[1]
-        updated, unit = choice == P_q, u_star
-        if P_q:  # else no pair (one unit per particle): always the updated own unit
-            picked = mix.group_unit[q_of].gather(1, choice.clamp(max=P_q - 1)[:, None])[:, 0]
-            unit = torch.where(updated, u_star, picked)
+        P_q = mix.group_unit.shape[1]  # >= 1: every triple's own entry is a pair (weight 0)
+        updated = choice == P_q
+        picked = mix.group_unit[q_of].gather(1, choice.clamp(max=P_q - 1)[:, None])[:, 0]
+        unit = torch.where(updated, u_star, picked)
         own_rows, other_rows = updated.nonzero()[:, 0], (~updated).nonzero()[:, 0]
         s_t = {}
         for c in self.tables.sampled:
@@ -750,9 +757,10 @@ class UnitMixture:
     of :meth:`EPIGProblem._draw_terms` and the law of :meth:`EPIGProblem._draws`.
 
     The *own units* ``q = (a, u*)`` (a triple's own unit, per candidate) have ``c [Q]`` =
-    ``Σ_{n: u*_n = u*} μ_n`` and ``C [Q, T]`` = ``Σ_n μ_n π'_{n,t}[m*_n]``; the *pairs* ``(a,
-    u*, u)`` (the own unit and another unit of the triple's particle) have ``B [P, T]`` =
-    ``Σ_n μ_n Σ_{m ≠ m*_n: u_m = u} π'_{n,t}[m]``. Per own unit, ``Σ_u B_t(u*, u) + C_t(u*)
+    ``Σ_{n: u*_n = u*} μ_n`` and ``C [Q, T]`` = ``Σ_{n: u*_n = u*} μ_n π'_{n,t}[m*_n]``; the
+    *pairs* ``(a, u*, u)`` (the own unit and each unit of the triple's particle, the own
+    entry with weight 0) have ``B [P, T]`` = ``Σ_{n: u*_n = u*} μ_n Σ_{m ≠ m*_n: u_m = u}
+    π'_{n,t}[m]``. Per own unit, ``Σ_u B_t(u*, u) + C_t(u*)
     = c(u*)`` (the target weights sum to 1).
 
     Attributes:

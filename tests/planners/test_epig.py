@@ -384,3 +384,32 @@ def test_float32_scores_the_float64_state_alike(setting):
     )
     assert got.utilities.dtype == torch.float32
     np.testing.assert_allclose(got.utilities.double(), wide.utilities, rtol=1e-4)
+
+
+def test_sampled_epig_with_two_sampled_modalities_is_centred_on_the_exact_value():
+    """Two bags of words on C (the distinct units are then pairs of the two components' slots,
+    ``tables.unit_slot``): the sample mode's mean over 16 seeds at J = 1000 within 4 standard
+    errors of the exact mode (which sums over the 3 x 2 joint support). Drawing a unit's
+    answers from the unit's own index instead of each component's slot fails it (here by an
+    IndexError; on a state with fewer units than slots the review saw |z| = 3 to 11)."""
+    model = SpatialConceptModel(
+        [
+            GaussianPosition(m0=H["m0"], kappa0=H["kappa0"], V0=H["V0"], nu0=NU0),
+            BagOfWords(H["beta"], vocabulary=VOCABULARY),
+            BagOfWords(0.5, vocabulary=["x", "y"], name="tone"),
+        ],
+        ConceptPrior(alpha=H["alpha"], gamma=H["gamma"], L=2, K=3),
+    )
+    pf = ParticleFilter(model, 12, seed=3, dtype=torch.float64, ess_threshold=1e-12)
+    for observation, tone in zip(OBSERVATIONS, ["x", "y", "y", "x"], strict=True):
+        pf.update({**observation, "tone": [tone]})
+    exact = score(ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0), model, pf)
+    sampler = ExpectedPredictiveInformationGain("sample", 1000, targets="all", prune=0.0)
+    runs = torch.stack(
+        [
+            score(sampler, model, pf, generator=torch.Generator().manual_seed(seed)).utilities
+            for seed in range(16)
+        ]
+    )
+    z = (runs.mean(0) - exact.utilities) / (runs.std(0) / 4)
+    assert bool((z.abs() < 4).all()), z
