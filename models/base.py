@@ -89,8 +89,7 @@ class Component(ABC):
         calls :meth:`update` and :meth:`log_predictive`; a component may compute it without
         those copies (a bag of words: only the words of ``x``)."""
         N, Q = rows.shape
-        flat = rows.flatten()
-        picked = {key: t.index_select(0, flat) for key, t in stats.items()}  # [N Q, 1, ...]
+        picked = select_rows(stats, rows.flatten())  # [N Q, 1, ...]
         zeros = torch.zeros(N * Q, dtype=torch.long, device=rows.device)
         updated = self.update(picked, added.repeat_interleave(Q, 0), zeros)
         return self.log_predictive(updated, x.repeat_interleave(Q, 0))[:, 0].reshape(N, Q)
@@ -161,6 +160,12 @@ class Component(ABC):
 
     def load_state_dict(self, state: dict[str, Any]) -> None:  # noqa: B027 - nothing by default
         """Restore what :meth:`state_dict` returned."""
+
+
+def select_rows(stats: Stats, rows: Tensor) -> Stats:
+    """One component's statistics at rows ``rows [M]`` of their leading dim: ``{key: [M,
+    ...]}``."""
+    return {key: t.index_select(0, rows) for key, t in stats.items()}
 
 
 def add_to_slot(t: Tensor, slot: Tensor, value: Tensor | float, *, event_dims: int = 0) -> Tensor:

@@ -95,12 +95,13 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   paper's with one word per bag, continuous components). The paper's plug-in predictive with
   bags of several words (Experiment II's default) is not, so ``Σ C_t(u*) p(s_t | u*)`` is not
   the marginal of the ``S_t`` drawn from ``u* ∪ S_a``, and the estimate is of the mutual
-  information plus a Kullback-Leibler term: on a review's toy state with five-word bags
-  0.2973 (J = 3000) against the exact 0.2802, the term 0.0175; with two words about 0.002
-  (the draws per particle before had the same bias, 0.2998). Cost ``O(N T (L + K + M) + A J
-  U (P_a + U E))`` with ``N_a`` kept triples per candidate, ``P_a <= min(U², N_a M)`` pairs,
-  ``U`` distinct units, ``E`` the elements of one pseudo-observation (``G`` for a bag of
-  words).
+  information plus a Kullback-Leibler term: on a toy state (12 particles, three words, bags
+  of five) the exact mutual information is 0.2802 and the term 0.0175 (their sum 0.2977),
+  and 8 seeds at J = 3000 give 0.2985 ± 0.003 (the per-particle draws before: 0.2999 ±
+  0.003); with bags of two the term is 0.0016-0.0021, with the Pólya predictive 0. Cost
+  ``O(N T (L + K + M) + A J U (P_a + U E))`` with ``N_a`` kept triples per candidate, ``P_a <=
+  min(U², N_a M)`` pairs, ``U`` distinct units, ``E`` the elements of one pseudo-observation
+  (``G`` for a bag of words).
 - ``mode="auto"`` (default): exact when there is a finite support of at most ``max_support``
   values, else sample.
 
@@ -118,7 +119,7 @@ from dataclasses import dataclass, fields
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Component, Stats, first_rows
+from spcoae_torch.models.base import Component, Stats, first_rows, select_rows
 from spcoae_torch.planners.base import (
     MAX_ELEMENTS,
     Planner,
@@ -680,10 +681,8 @@ class EPIGProblem:
         """One value of ``component`` from each distinct unit ``units [N]`` (its slot's
         predictive; with ``added [N, *event]`` in the slot first, ``Component.update``):
         ``[N, *event]``."""
-        index = self.tables.unit_slot[component.name]
-        slot = units if index is None else index[units]
         unique = self.tables.slots[component.name].unique  # [U_c, 1, ...]
-        stats = {key: t.index_select(0, slot) for key, t in unique.items()}  # [N, 1, ...]
+        stats = select_rows(unique, self.tables.component_slots(units, component))  # [N, 1, ..]
         zeros = torch.zeros(units.shape[0], dtype=torch.long, device=units.device)
         if added is not None:
             stats = component.update(stats, added, zeros)
@@ -744,9 +743,7 @@ class EPIGProblem:
         tables = self.tables
         total = torch.zeros(units.shape, device=units.device, dtype=tables.dtype)
         for c in tables.sampled:
-            index = tables.unit_slot[c.name]
-            slots = units if index is None else index[units]
-            unique = tables.slots[c.name].unique
+            slots, unique = tables.component_slots(units, c), tables.slots[c.name].unique
             total = total + c.log_predictive_after(unique, slots, s_a[c.name], s_t[c.name])
         return total
 

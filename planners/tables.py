@@ -337,6 +337,12 @@ class PseudoObservationTables:
             self.unit_slot = {c.name: unit_keys[:, i] for i, c in enumerate(self.sampled)}
             self.U = unit_keys.shape[0]
 
+    def component_slots(self, units: Tensor, component: Component) -> Tensor:
+        """The distinct slot of sampled ``component`` (a row of ``slots[name].unique``) in each
+        distinct unit ``units [..]`` (long, ``< U``): ``[..]``."""
+        index = self.unit_slot[component.name]
+        return units if index is None else index[units]
+
     def unit_to_slot(self, m: Tensor, component: Component) -> Tensor:
         """The slot of ``component`` (``l`` or ``k``) of unit index ``m``."""
         return self.units.slot(m, component.attach)

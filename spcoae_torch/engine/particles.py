@@ -9,7 +9,7 @@ from functools import cached_property
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Stats, first_rows, unique_rows
+from spcoae_torch.models.base import Stats, first_rows, select_rows, unique_rows
 
 
 @dataclass(frozen=True)
@@ -193,9 +193,7 @@ def effective_sample_size(weights: Tensor) -> Tensor:
 
 def stats_rows(stats: Mapping[str, Stats], rows: Tensor) -> dict[str, Stats]:
     """Every component's statistics at rows ``rows [M]`` of their leading (particle) dim."""
-    return {
-        name: {key: t.index_select(0, rows) for key, t in s.items()} for name, s in stats.items()
-    }
+    return {name: select_rows(s, rows) for name, s in stats.items()}
 
 
 @dataclass(frozen=True)

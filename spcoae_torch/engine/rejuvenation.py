@@ -65,7 +65,7 @@ from spcoae_torch.engine.gibbs import KINDS, GibbsSampler, where_rows
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.observation_log import ObservationLog
 from spcoae_torch.engine.particles import History, Lineages, ParticleState, stats_rows
-from spcoae_torch.models.base import first_rows, unique_rows
+from spcoae_torch.models.base import first_rows, select_rows, unique_rows
 from spcoae_torch.rng import categorical_cdf_rows, shifted_exp
 
 #: The defaults of ``--rejuvenate-window``, ``--rejuvenate-every`` and
@@ -223,7 +223,7 @@ def rejuvenate(
             for c in model.components:
                 if c.name not in x:
                     continue  # unobserved here: the parent's statistics, unchanged
-                parents = {key: t.index_select(0, rows) for key, t in stats[c.name].items()}
+                parents = select_rows(stats[c.name], rows)
                 kept = where_rows(same[c.attach], parents, moved[c.name])
                 for key, t in stats[c.name].items():
                     t.index_copy_(0, rows, kept[key])

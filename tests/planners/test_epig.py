@@ -129,6 +129,20 @@ def test_user_given_targets_and_unvisited_targets(setting):
     np.testing.assert_allclose(result, expected, rtol=1e-9)
 
 
+def sampled_against_exact(model, pf, seeds: int = 16, J: int = 1000):
+    """The sample mode's utilities over ``seeds`` seeds at ``J`` (every candidate a target, no
+    pruning) and the z-score of their mean against the exact mode's: ``([seeds, A], [A])``."""
+    exact = score(ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0), model, pf)
+    sampler = ExpectedPredictiveInformationGain("sample", J, targets="all", prune=0.0)
+    runs = torch.stack(
+        [
+            score(sampler, model, pf, generator=torch.Generator().manual_seed(seed)).utilities
+            for seed in range(seeds)
+        ]
+    )
+    return runs, (runs.mean(0) - exact.utilities) / (runs.std(0) / seeds**0.5)
+
+
 def test_sampled_epig_is_centred_on_the_exact_value(setting):
     """Sample mode (J draws of (S_a, t, S_t) per own unit, exact mixtures) over 16 seeds at
     J = 1000: the mean within 4 standard errors of the exact value at every candidate (|z| <=
@@ -136,15 +150,7 @@ def test_sampled_epig_is_centred_on_the_exact_value(setting):
     among the target's other units reads |z| = 4.3 to 12 (the per-particle draws of before
     at J = 100 had let it pass, |z| <= 3)."""
     _, model, pf, _, _ = setting
-    exact = score(ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0), model, pf)
-    sampler = ExpectedPredictiveInformationGain("sample", 1000, targets="all", prune=0.0)
-    runs = torch.stack(
-        [
-            score(sampler, model, pf, generator=torch.Generator().manual_seed(seed)).utilities
-            for seed in range(16)
-        ]
-    )
-    z = (runs.mean(0) - exact.utilities) / (runs.std(0) / 4)
+    runs, z = sampled_against_exact(model, pf)
     assert bool((z.abs() < 4).all()), z
     assert bool((runs.std(0) > 0).all())  # it does draw
 
@@ -403,13 +409,5 @@ def test_sampled_epig_with_two_sampled_modalities_is_centred_on_the_exact_value(
     pf = ParticleFilter(model, 12, seed=3, dtype=torch.float64, ess_threshold=1e-12)
     for observation, tone in zip(OBSERVATIONS, ["x", "y", "y", "x"], strict=True):
         pf.update({**observation, "tone": [tone]})
-    exact = score(ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0), model, pf)
-    sampler = ExpectedPredictiveInformationGain("sample", 1000, targets="all", prune=0.0)
-    runs = torch.stack(
-        [
-            score(sampler, model, pf, generator=torch.Generator().manual_seed(seed)).utilities
-            for seed in range(16)
-        ]
-    )
-    z = (runs.mean(0) - exact.utilities) / (runs.std(0) / 4)
+    _, z = sampled_against_exact(model, pf)
     assert bool((z.abs() < 4).all()), z
