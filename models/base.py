@@ -198,6 +198,11 @@ def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:
     ``keys[first[inverse]]`` equals ``keys``. Rows are grouped by a random projection (a 1-D
     sort, much faster than ``torch.unique(dim=0)``), the grouping is then checked row by row,
     and ``torch.unique(dim=0)`` is the fallback if two distinct rows ever share a projection.
+    The projection is an elementwise product summed per row, the same operations in the same
+    order for every row, so equal rows project to equal floats: a matrix-vector product does
+    not promise that (MKL's, on this project's AMD machine, rounded two equal rows of 15
+    integers 1 ulp apart, which left equal particles apart and made EPIG's pruning depend on
+    the particles' order).
     """
     N, F = keys.shape
     device = keys.device
@@ -205,8 +210,8 @@ def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:
         empty = torch.zeros(0, dtype=torch.long, device=device)
         return empty, empty
     generator = torch.Generator(device=device).manual_seed(20240607)
-    direction = torch.randn(F, 1, generator=generator, device=device, dtype=keys.dtype)
-    _, inverse = torch.unique((keys @ direction).squeeze(-1), return_inverse=True)
+    direction = torch.randn(F, generator=generator, device=device, dtype=keys.dtype)
+    _, inverse = torch.unique((keys * direction).sum(-1), return_inverse=True)
     first = first_rows(inverse)
     if not torch.equal(keys[first[inverse]], keys):
         _, inverse = torch.unique(keys, dim=0, return_inverse=True)

@@ -138,3 +138,21 @@ def test_unique_rows_survives_a_projection_collision():
     assert first.shape[0] == 3
     assert inverse[0] == inverse[2] != inverse[1]
     torch.testing.assert_close(keys[first[inverse]], keys, rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("width", [3, 15, 200])
+def test_unique_rows_puts_equal_rows_together_wherever_they_lie(width):
+    """Equal rows anywhere in the batch form one group: as many groups as
+    ``torch.unique(dim=0)`` finds. A matrix-vector projection broke this on this project's
+    machine (MKL rounded two equal rows of 15 values 1 ulp apart: checked, it fails here at
+    widths 15 and 200), so particles equal up to relabelling stayed apart."""
+    from spcoae_torch.models.base import unique_rows
+
+    generator = torch.Generator().manual_seed(width)
+    distinct = torch.randint(0, 6, (5, width), generator=generator).to(DTYPE)
+    distinct[:, : width // 3] = torch.rand(5, width // 3, generator=generator, dtype=DTYPE)
+    keys = distinct[torch.randint(0, 5, (301,), generator=generator)]
+    inverse, first = unique_rows(keys)
+    expected = torch.unique(keys, dim=0, return_inverse=True)[1]
+    assert first.shape[0] == int(expected.max()) + 1
+    assert torch.equal(inverse[:, None] == inverse, expected[:, None] == expected)
