@@ -136,8 +136,8 @@ class GaussianPosition(Component):
         the factor of the scale are computed once per slot ``[R, K]`` instead of once per
         broadcast element ``[*B, R, K]`` (the candidates of a planner or of the padded ARI).
         In the plane (``D == 2``, the paper's) in closed form (:meth:`_planar_log_predictive`);
-        otherwise with the Cholesky factor and the batched triangular solve of
-        :func:`mahalanobis`.
+        otherwise with the Cholesky factor and :func:`mahalanobis` (its expanded quadratic form
+        for one value per element, a batched triangular solve else).
         """
         D = self.dim
         if x.shape[-1] != D:
@@ -154,7 +154,7 @@ class GaussianPosition(Component):
             + torch.lgamma(0.5 * df)
             - torch.lgamma(0.5 * (df + D))
         )
-        distance = mahalanobis(tril, loc, x.unsqueeze(-2))
+        distance = mahalanobis(tril, loc, x.unsqueeze(-2), self.m0)
         return -0.5 * (df + D) * torch.log1p(distance / df) - log_norm
 
     def _planar_log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
@@ -268,18 +268,29 @@ class GaussianPosition(Component):
         )
 
 
-def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor) -> Tensor:
+def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = None) -> Tensor:
     """``‖L⁻¹ (x − μ)‖²`` for lower-triangular ``tril [*S, D, D]``, ``loc [*S, D]`` and
     ``x [*B, *S|1, D]`` broadcast against ``loc``: ``[*B, *S']`` (``S'`` the broadcast of ``S``
-    and ``x``'s trailing dims).
+    and ``x``'s trailing dims); ``centre [D]`` (default 0) where the values and slots lie.
 
     Forward substitution in closed form when ``D == 2`` (one coordinate at a time, with no
     ``[*B, *S, D]`` difference tensor). Otherwise, when ``x`` is one value per leading element
     (its ``S`` dims all 1: the filter's observation, the planners' pseudo-observations), the
-    factors are inverted once (``L⁻¹``, ``[*S, D, D]``) and ``L⁻¹ x − L⁻¹ μ`` of every element
-    and slot is one matrix product ``[x, 1] [prod(B), D + 1] @ [L⁻ᵀ; −(L⁻¹ μ)ᵀ] [D + 1,
-    prod(S) D]`` (no difference tensor; equal to the solve within rounding); else one LAPACK
-    solve per factor with the ``B`` leading elements as its right-hand sides.
+    quadratic form is expanded about ``c = centre``, ``x' = x − c``, ``μ' = μ − c``, ``Λ = L⁻ᵀ
+    L⁻¹``:
+
+        (x' − μ')ᵀ Λ (x' − μ') = Σ_{i≤j} (2 − [i = j]) Λ_ij x'_i x'_j − 2 (Λ μ')ᵀ x' + ‖L⁻¹ μ'‖²,
+
+    one matrix product of the features ``[x'_i x'_j (i ≤ j), x', 1]`` ``[prod(B), D (D + 1) / 2
+    + D + 1]`` with the slots' coefficients ``[.., prod(S)]``, with no ``[prod(B), prod(S) D]``
+    intermediate (``L⁻¹ x − L⁻¹ μ`` of every element and slot, squared and summed: 6x as long
+    at the embedding's D = 8 on this project's 2-core machine, 78 against 12 ms for 19 780
+    values and 47 slots). Rounding: about ε (‖L⁻¹ x'‖² + ‖L⁻¹ μ'‖²) absolute, near ε times the
+    distance where the values and slots lie near the centre (:meth:`GaussianPosition.
+    log_predictive` gives its prior mean ``m0``); clamped at 0. The centre is a constant, not
+    taken from the slots, so a slot's distance does not depend on the other slots of the call
+    (the filter's lineages are checked to the bit against the per-particle filter). Else one
+    LAPACK solve per factor with the ``B`` leading elements as its right-hand sides.
     """
     if tril.shape[-1] == 2:
         y1 = (x[..., 0] - loc[..., 0]) / tril[..., 0, 0]
@@ -290,13 +301,22 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor) -> Tensor:
     if x.dim() > len(S) and all(d == 1 for d in x_slots):
         eye = torch.eye(D, dtype=tril.dtype, device=tril.device).expand_as(tril)
         inverse = torch.linalg.solve_triangular(tril, eye, upper=False)  # L⁻¹ [*S, D, D]
-        shift = (inverse @ loc.unsqueeze(-1)).squeeze(-1)  # L⁻¹ μ [*S, D]
-        weights = torch.cat([inverse.reshape(-1, D).T, -shift.reshape(1, -1)])  # [D + 1, S D]
+        centre = loc.new_zeros(D) if centre is None else centre.to(loc)  # c [D]
+        shift = (inverse @ (loc - centre).unsqueeze(-1)).squeeze(-1)  # L⁻¹ μ' [*S, D]
+        precision = inverse.mT @ inverse  # Λ [*S, D, D]
+        i, j = torch.triu_indices(D, D, device=tril.device)
+        twice = 2.0 - (i == j).to(tril.dtype)
+        weights = torch.cat(
+            [
+                (precision[..., i, j] * twice).reshape(-1, i.shape[0]).T,
+                (inverse.mT @ shift.unsqueeze(-1)).reshape(-1, D).T * -2.0,  # −2 Λ μ'
+                shift.pow(2).sum(-1).reshape(1, -1),  # ‖L⁻¹ μ'‖²
+            ]
+        )  # [D (D + 1) / 2 + D + 1, prod(S)]
         batch = x.shape[: x.dim() - 1 - len(S)]
-        flat = x.reshape(-1, D)
-        ones = torch.ones_like(flat[:, :1])
-        y = torch.cat([flat, ones], 1) @ weights  # L⁻¹ x − L⁻¹ μ: [prod(B), prod(S) D]
-        return y.pow_(2).reshape(*batch, *S, D).sum(-1)
+        flat = x.reshape(-1, D) - centre
+        features = torch.cat([flat[:, i] * flat[:, j], flat, torch.ones_like(flat[:, :1])], 1)
+        return (features @ weights).clamp_(min=0.0).reshape(*batch, *S)
     diff = x - loc
     slots = diff.shape[diff.dim() - 1 - (tril.dim() - 2) : -1]  # S'
     columns = diff.reshape(-1, *slots, D).movedim(0, -1)  # [*S', D, prod(B)]

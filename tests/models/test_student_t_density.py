@@ -1,9 +1,10 @@
 """``GaussianPosition.log_predictive`` (the Student-t of Eq. x_n with the normaliser and the
 Cholesky factor once per slot) against scipy's ``multivariate_t.logpdf`` built from the NIW
 posterior written out here in numpy: D = 1, 2 (the closed-form forward substitution), 3 and 5
-(one value per element, "shared" and "candidates": one matrix product with the inverted
-factors; a value per particle: one LAPACK solve with the candidates as right-hand sides;
-a wrong shift or a transposed inverse fails here), every batch layout the filter,
+(one value per element, "shared" and "candidates": the quadratic form expanded, one matrix
+product of quadratic features with the slots' coefficients; a value per particle: one LAPACK
+solve with the candidates as right-hand sides; a transposed inverse, a wrong linear term, the
+off-diagonal terms counted once or a wrong constant fails here), every batch layout the filter,
 the planners and the padded ARI use, including stats with their own batch dims (the expand
 branch); tolerance 1e-10 absolute on log densities of order 10."""
 
@@ -13,8 +14,9 @@ import numpy as np
 import pytest
 import torch
 from scipy import stats
+from scipy.linalg import solve_triangular
 
-from spcoae_torch.models.gaussian_position import GaussianPosition
+from spcoae_torch.models.gaussian_position import GaussianPosition, mahalanobis
 
 R, K = 3, 4
 
@@ -78,6 +80,29 @@ def test_log_predictive_is_scipy_s_student_t(D, layout):
     want = reference(c, points, x)
     assert got.shape == want.shape
     np.testing.assert_allclose(got, want, rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("D", [3, 8])
+def test_far_from_the_origin_the_expanded_form_keeps_its_digits(D):
+    """Slots and values 10⁴ from the origin, slot scales about 1: :func:`mahalanobis`'s
+    quadratic form expanded about a centre near them equals scipy's triangular solve of ``x −
+    μ`` to 1e-9 relative; expanded about the origin it carries about ε ‖L⁻¹ x‖² ≈ 1e-8 absolute
+    on distances of about 10 (checked: it then fails here)."""
+    rng = np.random.default_rng(D)
+    S, B = 5, 7
+    A = rng.normal(size=(S, D, D))
+    tril = np.linalg.cholesky(A @ A.transpose(0, 2, 1) / D + 0.5 * np.eye(D))
+    loc = rng.normal(size=(S, D)) + 1e4
+    x = loc[rng.integers(S, size=B)] + rng.normal(size=(B, D))
+    want = np.stack(
+        [[(solve_triangular(tril[s], x[b] - loc[s], lower=True) ** 2).sum() for s in range(S)]
+         for b in range(B)]
+    )  # fmt: skip
+    tril, loc, x = (torch.as_tensor(a) for a in (tril, loc, x))
+    got = mahalanobis(tril, loc, x[:, None], torch.full((D,), 1e4, dtype=torch.float64))
+    np.testing.assert_allclose(got.numpy(), want, rtol=1e-9)
+    origin = mahalanobis(tril, loc, x[:, None])
+    assert np.abs(origin.numpy() - want).max() > 1e-9  # what the centre is for
 
 
 @pytest.mark.parametrize("D", [2, 3])
