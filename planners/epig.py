@@ -65,15 +65,19 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   puts ``G[m*]`` in (absolute rounding about 1e-16 times the ratio of the key's sum to the
   triple's normaliser; where that ratio exceeds ε^-¼ (about 10⁴ in float64), or ``G[m*]``
   exceeds the key's weights by more than ``exp`` can hold, the triple's softmax is used,
-  :meth:`EPIGProblem._other_units`). Cost
-  ``O(D (L K)² + A D L K + N_k T (L + K) + N_k T M V + N T V + A U T V²)`` for
-  ``N <= A D L K`` kept triples with ``N_k <= N`` keys (13 399 keys for 38 925 triples on
+  :meth:`EPIGProblem._other_units`). A key's ``G[m ≠ m*] = logaddexp(LSE_{o≠o*} Λ_t[m, o],
+  Λ_t[m, o*] + κ + ΔO)`` (the first line above) differs from its column ``(d, o*)``'s
+  only by ``ΔO``, one number per target, so the sums are built in linear space from the
+  columns' (:class:`ColumnSums`, once per decision): ``α Σ_m e^{rest} p(s_t | m) + β Σ_m
+  e^{col} p(s_t | m)``, two scalars per key and target, with no log, ``exp`` or product over
+  the units per key. Cost ``O(D (L K)² + A D L K + D O T M V + N_k T V + N T V + A U T V²)``
+  for ``N <= A D L K`` kept triples with ``N_k <= N`` keys (13 399 keys for 38 925 triples on
   benchmarks/decision.py's state), ``T`` targets and ``U`` distinct units (the cell
-  posteriors and the prior's change per cell, the ``G`` and the sums of every key, ``Q`` of
-  every triple, then the joint summed per candidate and own unit, since ``p(s_a | m*)`` and
-  the updated pair depend on a triple only through ``m*``); memory ``O(N_c T max(M, V) +
-  A_c U T V + A_c T V²)`` per chunk of candidates, chunked to ``max_elements`` (the target
-  tables ``[T, D, L, K]`` are held whole).
+  posteriors and the prior's change per cell, the columns' sums, the sums of every key,
+  ``Q`` of every triple, then the joint summed per candidate and own unit, since ``p(s_a |
+  m*)`` and the updated pair depend on a triple only through ``m*``); memory ``O(N_c T max(M,
+  V) + A_c U T V + A_c T V²)`` per chunk of candidates, chunked to ``max_elements`` (the
+  target tables ``[T, D, L, K]`` and the columns' sums ``[D O, T, M + V]`` are held whole).
 - ``mode="sample"`` (multiword sentences, no finite support). The kept triples of a
   candidate are first summed into coefficients of its distinct units (:class:`UnitMixture`):
   for each *own unit* ``u*`` (a triple's own unit) ``c(u*) = Σ_{n: u*_n = u*} μ_n`` and
@@ -299,18 +303,21 @@ class Triples:
 
     The target's log unit weights after the update, ``G[m]`` (module docstring), depend on the
     triple through its candidate, particle and other index ``(a, d, o*)`` for every unit but
-    the own one ``m*``: they are kept once per such *key* (``H``), and the own unit's weight
-    once per triple (``own``); :meth:`logits` puts them together.
+    the own one ``m*``: ``G[m ≠ m*] = logaddexp(rest[c, t, m], col[c, t, m] + delta[k, t])``
+    with the *column* ``c = (d, o*)``'s tables (``rest = LSE_{o≠o*} Λ_t[m, o]``, ``col =
+    Λ_t[m, o*] + κ``, shared by every candidate) and the *key* ``k = (a, d, o*)``'s change of
+    the given modalities ``delta`` (``ΔO``); the own unit's weight once per triple (``own``).
+    :meth:`logits` puts them together.
 
     Attributes:
         a, d, m, o: ``[N]`` the candidate (within the chunk), particle, unit and other index.
         log_mass: ``[N]`` ``log μ_n``, renormalised over each candidate's kept triples.
         key: ``[N]`` the key ``(a, d, o*)`` of each triple, in ``[0, K)``.
-        H: ``[K, T, M]`` ``G[m]`` for ``m ≠ m*`` of every key (the formula of ``m ≠ m*`` at
-            every ``m``).
+        column: ``[K]`` the column ``d O + o*`` of each key, in ``[0, D O)``.
+        delta: ``[K, T]`` ``ΔO`` of every key.
+        rest, col: ``[D O, T, M]`` the columns' tables (the problem's, not copied).
         own: ``[N, T]`` ``G[m*]`` of every triple.
         units: ``[N, M]`` the distinct unit of each of the particle's units.
-        key_units: ``[K, M]`` the same per key.
     """
 
     a: Tensor
@@ -319,17 +326,77 @@ class Triples:
     o: Tensor
     log_mass: Tensor
     key: Tensor
-    H: Tensor
+    column: Tensor
+    delta: Tensor
+    rest: Tensor
+    col: Tensor
     own: Tensor
     units: Tensor
-    key_units: Tensor
+
+    def key_logits(self, k: Tensor, target: Tensor) -> Tensor:
+        """``G[m ≠ m*]`` of keys ``k`` at targets ``target`` (broadcast together to ``[*B]``),
+        at every ``m``: ``[*B, M]``."""
+        k, target = torch.broadcast_tensors(k, target)
+        c = self.column[k]
+        return torch.logaddexp(
+            self.rest[c, target], self.col[c, target] + self.delta[k, target, None]
+        )
 
     def logits(self, n: Tensor, target: Tensor) -> Tensor:
         """``G[n, target]``, the target's log unit weights after the update: ``[*B, M]`` for
         triple indices ``n`` and targets ``target`` (broadcast together to ``[*B]``)."""
         n, target = torch.broadcast_tensors(n, target)
-        G = self.H[self.key[n], target]  # [*B, M]
+        return self._with_own(self.key_logits(self.key[n], target), n, target)
+
+    def all_logits(self) -> Tensor:
+        """``G`` of every triple at every target, ``[N, T, M]``: each key's once (``[K, T,
+        M]``), then each triple's own unit."""
+        K, T = self.delta.shape
+        targets = torch.arange(T, device=self.delta.device)
+        keys = torch.arange(K, device=self.delta.device)
+        n = torch.arange(self.key.shape[0], device=self.key.device)[:, None]
+        return self._with_own(self.key_logits(keys[:, None], targets)[self.key], n, targets)
+
+    def _with_own(self, G: Tensor, n: Tensor, target: Tensor) -> Tensor:
+        """``G [*B, M]`` with each triple's own unit ``m*`` set to ``own[n, target]``."""
+        n, target = torch.broadcast_tensors(n, target)
         return G.scatter(-1, self.m[n].unsqueeze(-1), self.own[n, target].unsqueeze(-1))
+
+
+@dataclass(frozen=True)
+class ColumnSums:
+    """The columns' tables of :class:`Triples` in linear space, for the exact mode's sums over
+    the units: with ``ρ = max_m rest`` and ``χ = max_m col`` (per column and target),
+    ``E_rest = exp(rest − ρ)``, ``E_col = exp(col − χ)`` (kept as ``[D O M, T]``, a row per
+    column and unit, so a triple's own unit is one row), their sums over the units ``[D O,
+    T]`` and ``Σ_m E p(v | m)`` ``[D O, T, V]``. A key's weights
+    ``exp(G[m ≠ m*] − peak)``, with ``peak = max(ρ, χ + ΔO)``, are then ``α E_rest + β E_col``
+    with ``α = exp(ρ − peak)``, ``β = exp(χ + ΔO − peak)`` (one of them 1), and their sums
+    ``α Σ E_rest + β Σ E_col``: two numbers per key and target instead of the ``M`` logs,
+    ``exp`` and the product over the units of every key."""
+
+    rest_peak: Tensor
+    col_peak: Tensor
+    rest_exp: Tensor
+    col_exp: Tensor
+    rest_sum: Tensor
+    col_sum: Tensor
+    rest_lik: Tensor
+    col_lik: Tensor
+
+    @classmethod
+    def of(cls, rest: Tensor, col: Tensor, units: Tensor, lik: Tensor) -> ColumnSums:
+        """From the tables ``[D O, T, M]``, the distinct unit of each column's units ``[D O,
+        M]`` and the probabilities ``lik [U, V]`` of every value under every unit."""
+        by_unit = lik[units]  # [D O, M, V]
+
+        def linear(x: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+            peak = x.amax(-1)  # -inf where every unit is (no other column)
+            e = (x - finite_or_zero(peak).unsqueeze(-1)).exp()
+            return peak, e.transpose(1, 2).flatten(0, 1), e.sum(-1), torch.bmm(e, by_unit)
+
+        (rp, re, rs, rl), (cp, ce, cs, cl) = linear(rest), linear(col)
+        return cls(rp, cp, re, ce, rs, cs, rl, cl)
 
 
 class EPIGProblem:
@@ -362,8 +429,9 @@ class EPIGProblem:
         lam_t = self._log_terms(targets)  # Λ_t: [T, D, M, O]
         self.lam_by_o = lam_t.permute(1, 3, 0, 2).contiguous()  # [D, O, T, M]
         self.lam_by_m = lam_t.permute(1, 2, 0, 3).contiguous()  # [D, M, T, O]
-        # LSE_{o ≠ o*} Λ_t[m, o]: [D, O*, T, M]
-        self.rest_by_o = self._leave_one_out(lam_t).permute(1, 3, 0, 2).contiguous()
+        # the columns' tables of Triples: LSE_{o ≠ o*} Λ_t[m, o] and Λ_t[m, o*] + κ, [D O*, T, M]
+        self.rest = self._leave_one_out(lam_t).permute(1, 3, 0, 2).flatten(0, 1).contiguous()
+        self.col = (self.lam_by_o + self.kappa_column.unsqueeze(2)).flatten(0, 1)
 
     # -- shared tables ----------------------------------------------------------------------------
     def _log_terms(self, values: dict[str, Tensor]) -> Tensor:
@@ -530,14 +598,13 @@ class EPIGProblem:
         delta_o = torch.zeros(first.shape[0], self.T, dtype=mass.dtype, device=mass.device)
         for change, inverse in self._given_change(chunk, "o"):
             delta_o = delta_o + change.permute(1, 2, 0)[ka, inverse[kd, ko]]  # ΔO: [K, T]
-        col = self.lam_by_o[kd, ko] + self.kappa_column[kd, ko].unsqueeze(1)  # Λ_t + κ
-        H = torch.logaddexp(self.rest_by_o[kd, ko], col + delta_o.unsqueeze(-1))  # [K, T, M]
         pair = self.pair_index[d, c]
         own = torch.logaddexp(self.pair_row[pair], self.pair_star[pair] + delta_o[key])
         for change, inverse in self._given_change(chunk, "m"):
             own = own + change.permute(1, 2, 0)[a, inverse[d, m]]  # + ΔU: [N, T]
         units = self.tables.unit_inverse[d]  # [N, M]
-        return Triples(a, d, m, o, log_mass, key, H, own, units, units[first])
+        column = kd * O + ko
+        return Triples(a, d, m, o, log_mass, key, column, delta_o, self.rest, self.col, own, units)
 
     # -- the modes ---------------------------------------------------------------------------------
     def exact(self, values: dict[str, Tensor], V: int) -> Tensor:
@@ -552,12 +619,15 @@ class EPIGProblem:
         out = torch.empty(A, device=tables.device, dtype=tables.dtype)
         # per triple: π', Q [T, V]; per candidate: the sums per own unit [U, T, V], P [T, V, V]
         sizes = dict(extra=T * V, fixed=U * T * V + T * V * V)
+        sums = ColumnSums.of(
+            self.rest, self.col, tables.unit_inverse.repeat_interleave(self.O, 0), first.T
+        )
         for a0, a1, log_post, kept in self.chunks(**sizes):
             t = self.triples(a0, a1, log_post, kept)
             size = a1 - a0
             u_star = t.units.gather(1, t.m[:, None])[:, 0]  # [N]
             mass = t.log_mass.exp()  # μ_n
-            q, own = self._other_units(t, first.T, u_star, mass)  # μ_n Q_n, μ_n π'_n[m*]
+            q, own = self._other_units(t, sums, first.T, u_star, mass)  # μ_n Q_n, μ_n π'_n[m*]
             # P = Σ_n μ_n p(v_a | m*_n) [Q_n + π'_n[m*] p(v_t | m*_n ∪ v_a)], summed per
             # (candidate, own unit) first: p(v_a | m*) depends on the triple only through m*
             key = t.a * U + u_star
@@ -572,32 +642,44 @@ class EPIGProblem:
 
     @staticmethod
     def _other_units(
-        t: Triples, lik: Tensor, u_star: Tensor, mass: Tensor
+        t: Triples, sums: ColumnSums, lik: Tensor, u_star: Tensor, mass: Tensor
     ) -> tuple[Tensor, Tensor]:
         """``μ_n Q_n(t, v) = μ_n Σ_{m ≠ m*} π'_{n,t}[m] p(v | m)`` ``[N, T, V]`` and ``μ_n
-        π'_{n,t}[m*]`` ``[N, T]`` for the triples' masses ``mass [N]``, from the probabilities
-        ``lik [U, V]`` of every value under every distinct unit.
+        π'_{n,t}[m*]`` ``[N, T]`` for the triples' masses ``mass [N]``, from the columns'
+        linear tables ``sums`` (:class:`ColumnSums`) and the probabilities ``lik [U, V]`` of
+        every value under every distinct unit.
 
-        With ``E = exp(H − max_m H)`` of the triple's key, ``π' = E`` with ``E[m*]`` replaced
-        by ``exp(own − max_m H)``, over ``Z = Σ_m E − E[m*] + exp(own − max_m H)``, so the
-        sums over the units are taken once per key (``Σ_m E`` and ``Σ_m E p(v | m)``, a
-        batched product) and a triple only takes its own unit out (all units, less the own
-        one: absolute rounding of about ε times ``Σ_m E / Z``, ε the dtype's resolution).
-        Where taking it out loses more than a quarter of the digits (``Z < ε^¼ Σ_m E``: four
-        in float64, the own unit held almost all the weight before the update and little
-        after) or ``own`` exceeds the other units by more than half the dtype's exponent
-        range (``exp`` would overflow), those triples are computed from their softmax."""
+        With ``E = exp(G[m ≠ m*] − peak)`` of the triple's key (at every ``m``), ``π' = E``
+        with ``E[m*]`` replaced by ``exp(own − peak)``, over ``Z = Σ_m E − E[m*] + exp(own −
+        peak)``, so the sums over the units are taken once per key (``Σ_m E`` and ``Σ_m E
+        p(v | m)``, two terms of the key's column each, :class:`ColumnSums`) and a triple
+        only takes its own unit out (all units, less the own one: absolute rounding of about
+        ε times ``Σ_m E / Z``, ε the dtype's resolution). Where taking it out loses more than
+        a quarter of the digits (``Z < ε^¼ Σ_m E``: four in float64, the own unit held almost
+        all the weight before the update and little after) or ``own`` exceeds the other units
+        by more than half the dtype's exponent range (``exp`` would overflow), those triples
+        are computed from their softmax."""
         T = t.own.shape[1]
         targets = torch.arange(T, device=t.own.device)
         info = torch.finfo(t.own.dtype)
         digits, reach = info.eps**0.25, 0.5 * math.log(info.max)
-        peak = t.H.amax(-1, keepdim=True)  # [K, T, 1]
-        peak = finite_or_zero(peak)
-        E = (t.H - peak).exp()  # [K, T, M]
-        total = E.sum(-1)[t.key]  # Σ_m E: [N, T]
-        weighted = torch.bmm(E, lik[t.key_units])[t.key]  # Σ_m E p(v | m): [N, T, V]
-        e_star = E[t.key[:, None], targets, t.m[:, None]]  # E[m*]: [N, T]
-        lift = t.own - peak[t.key, :, 0]
+        c, key, M = t.column, t.key, t.units.shape[1]
+        shifted = sums.col_peak[c] + t.delta  # χ + ΔO: [K, T]
+        peak = finite_or_zero(torch.maximum(sums.rest_peak[c], shifted))
+        alpha, beta = (sums.rest_peak[c] - peak).exp(), (shifted - peak).exp()  # [K, T]
+        total = torch.addcmul(sums.rest_sum[c] * alpha, sums.col_sum[c], beta)  # Σ_m E
+        total = total.index_select(0, key)  # [N, T]
+        rest, col = sums.rest_lik.index_select(0, c), sums.col_lik.index_select(0, c)
+        weighted = rest.mul_(alpha.unsqueeze(-1)).addcmul_(col, beta.unsqueeze(-1))
+        weighted = weighted.index_select(0, key)  # Σ_m E p(v | m): [N, T, V]
+        own_row = c.index_select(0, key) * M + t.m  # the own unit's row of E: [N]
+        alpha, beta = alpha.index_select(0, key), beta.index_select(0, key)
+        e_star = torch.addcmul(
+            alpha * sums.rest_exp.index_select(0, own_row),
+            beta,
+            sums.col_exp.index_select(0, own_row),
+        )  # E[m*]: [N, T]
+        lift = t.own - peak.index_select(0, key)
         e_own = lift.clamp(max=reach).exp()
         Z = total - e_star + e_own
         scale = mass[:, None] / Z  # μ_n / Z: [N, T]
@@ -792,9 +874,7 @@ class UnitMixture:
     @classmethod
     def of(cls, t: Triples, U: int, size: int) -> UnitMixture:
         N, T = t.own.shape
-        targets = torch.arange(T, device=t.own.device)
-        n = torch.arange(N, device=t.own.device)
-        pi = softmax(t.logits(n[:, None], targets))  # π'_{n,t}: [N, T, M]
+        pi = softmax(t.all_logits())  # π'_{n,t}: [N, T, M]
         mass = t.log_mass.exp()  # μ_n
         u_star = t.units.gather(1, t.m[:, None])[:, 0]  # [N]
         at_own = t.m[:, None, None].expand(N, T, 1)

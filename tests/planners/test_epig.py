@@ -321,14 +321,16 @@ def test_epig_cost_refuses_an_eta_the_other_cost_planners_refuse(eta):
 
 @pytest.mark.parametrize("attach", ["C", "i"])
 def test_the_other_units_taken_per_key_equal_the_softmax_and_fall_back_where_digits_go(attach):
-    """``EPIGProblem._other_units`` sums the units once per (candidate, particle, column) key
-    and takes the own unit out per triple; it equals ``Σ_{m ≠ m*} π'[m] p(v | m)`` and
-    ``π'[m*]`` from the softmax of each triple's ``G`` (nothing subtracted), with the words on
-    ``C`` or on ``i``; and where the own unit held nearly all the weight before the update and
-    little after (its ``H`` raised by 40 nats: taking it out of the sum would lose every
-    digit) it falls back to that softmax."""
+    """``EPIGProblem._other_units`` sums the units once per (candidate, particle, column) key,
+    from the columns' linear tables (``ColumnSums``), and takes the own unit out per triple;
+    it equals ``Σ_{m ≠ m*} π'[m] p(v | m)`` and ``π'[m*]`` from the softmax of each triple's
+    ``G`` (nothing subtracted, the log tables), with the words on ``C`` or on ``i``; and where
+    the own unit held nearly all the weight before the update and little after (its column's
+    tables raised by 40 nats at the own unit: taking it out of the sum would lose every digit)
+    it falls back to that softmax. The triples of a key share its sums; one key holds triples
+    of several own units."""
     from spcoae_torch.planners.base import ScoringInputs
-    from spcoae_torch.planners.epig import EPIGProblem
+    from spcoae_torch.planners.epig import ColumnSums, EPIGProblem
 
     words = BagOfWords(H["beta"], vocabulary=VOCABULARY, attach=attach)
     position = GaussianPosition(m0=H["m0"], kappa0=H["kappa0"], V0=H["V0"], nu0=NU0)
@@ -342,6 +344,7 @@ def test_the_other_units_taken_per_key_equal_the_softmax_and_fall_back_where_dig
     problem = EPIGProblem(inputs, planner.target_values(inputs), planner)
     values, V = problem.tables.support(planner.max_support)
     lik = problem.tables.unit_log_likelihood(values, V).exp().T  # p(v | u): [U, V]
+    units = problem.tables.unit_inverse.repeat_interleave(problem.O, 0)  # per column
     (chunk,) = problem.chunks()
     t = problem.triples(*chunk)
     N, T = t.own.shape
@@ -356,11 +359,14 @@ def test_the_other_units_taken_per_key_equal_the_softmax_and_fall_back_where_dig
     u_star = t.units.gather(1, t.m[:, None])[:, 0]
     assert t.key.max() + 1 < N  # triples share keys: the sums per key are shared
     first = first_rows(t.key)  # one triple per key: its own unit 40 nats above the others
-    raised = t.H.clone()
-    raised[t.key[first], :, t.m[first]] += 40.0
-    dominated = dataclasses.replace(t, H=raised)
+    column, unit = t.column[t.key[first]], t.m[first]
+    rest, col = t.rest.clone(), t.col.clone()
+    rest[column, :, unit] += 40.0
+    col[column, :, unit] += 40.0
+    dominated = dataclasses.replace(t, rest=rest, col=col)
     for case in (t, dominated):
-        q, own = EPIGProblem._other_units(case, lik, u_star, mass)
+        sums = ColumnSums.of(case.rest, case.col, units, lik)
+        q, own = EPIGProblem._other_units(case, sums, lik, u_star, mass)
         q_ref, own_ref = reference(case)
         torch.testing.assert_close(q, q_ref, rtol=0, atol=1e-14)
         torch.testing.assert_close(own, own_ref, rtol=0, atol=1e-14)
