@@ -1,4 +1,9 @@
-"""Helpers shared by the benchmark scripts: timing, tables and JSON rows, a learned filter."""
+"""Helpers shared by the benchmark scripts: timing, tables and JSON rows, a learned filter.
+
+Importing it keeps large freed buffers for reuse as the command line does
+(:func:`spcoae_torch.allocator.retain_freed_memory`); ``SPCOAE_MALLOC=default`` before a
+script times glibc's default instead.
+"""
 
 from __future__ import annotations
 
@@ -11,9 +16,12 @@ from typing import Any
 
 import torch
 
+from spcoae_torch.allocator import retain_freed_memory
 from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.engine.factory import paper_model
 from spcoae_torch.observation import Observation
+
+retain_freed_memory()
 
 #: The words of the learned filter's 10 places, one each.
 WORDS = [f"place{g}" for g in range(10)]

@@ -104,6 +104,9 @@ def driver_data_root() -> str | None:
 
 
 def _prepare_worker(threads: int, data_root: str | None) -> None:
+    from spcoae_torch.allocator import retain_freed_memory
+
+    retain_freed_memory()
     set_threads(threads)
     if data_root is not None:
         from spcoae_torch.paths import set_data_root

@@ -9,6 +9,7 @@ import warnings
 from collections.abc import Sequence
 
 from spcoae_torch import __version__
+from spcoae_torch.allocator import retain_freed_memory
 from spcoae_torch.errors import UserError
 
 #: The subcommand modules: each defines ``register(subparsers)``, which adds one subcommand
@@ -48,6 +49,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None) -> 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; a :class:`UserError` is printed without a traceback (exit 2)."""
     warnings.showwarning = _show_warning
+    retain_freed_memory()
     parser = build_parser()
     args = parser.parse_args(argv)
     if not hasattr(args, "func"):
