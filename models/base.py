@@ -199,10 +199,13 @@ def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:
     sort, much faster than ``torch.unique(dim=0)``), the grouping is then checked row by row,
     and ``torch.unique(dim=0)`` is the fallback if two distinct rows ever share a projection.
     The projection is an elementwise product summed per row, the same operations in the same
-    order for every row, so equal rows project to equal floats: a matrix-vector product does
-    not promise that (MKL's, on this project's AMD machine, rounded two equal rows of 15
-    integers 1 ulp apart, which left equal particles apart and made EPIG's pruning depend on
-    the particles' order).
+    order for every row on the CPU (torch splits a reduction's threads over the output rows
+    and sums each row by its index, whatever its alignment), so there equal rows project to
+    equal floats: a matrix-vector product does not promise that (MKL's, on this project's AMD
+    machine, rounded two equal rows of 15 integers 1 ulp apart, which left equal particles
+    apart and made EPIG's pruning depend on the particles' order). CUDA's vectorised
+    reductions start each row by its address's alignment, so there equal rows of 128 values
+    or more may still round apart: groups are then finer than they could be, never wrong.
     """
     N, F = keys.shape
     device = keys.device

@@ -136,8 +136,8 @@ class GaussianPosition(Component):
         the factor of the scale are computed once per slot ``[R, K]`` instead of once per
         broadcast element ``[*B, R, K]`` (the candidates of a planner or of the padded ARI).
         In the plane (``D == 2``, the paper's) in closed form (:meth:`_planar_log_predictive`);
-        otherwise with the Cholesky factor and :func:`mahalanobis` (its expanded quadratic form
-        for one value per element, a batched triangular solve else).
+        otherwise with the Cholesky factor and :func:`mahalanobis` (for one value per element
+        its quadratic form expanded about ``m0`` in float64, a batched triangular solve else).
         """
         D = self.dim
         if x.shape[-1] != D:
@@ -154,7 +154,7 @@ class GaussianPosition(Component):
             + torch.lgamma(0.5 * df)
             - torch.lgamma(0.5 * (df + D))
         )
-        distance = mahalanobis(tril, loc, x.unsqueeze(-2), self.m0)
+        distance = mahalanobis(tril, loc, x.unsqueeze(-2), self._prior_terms(loc)[0])
         return -0.5 * (df + D) * torch.log1p(distance / df) - log_norm
 
     def _planar_log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
@@ -276,8 +276,8 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
     Forward substitution in closed form when ``D == 2`` (one coordinate at a time, with no
     ``[*B, *S, D]`` difference tensor). Otherwise, when ``x`` is one value per leading element
     (its ``S`` dims all 1: the filter's observation, the planners' pseudo-observations), the
-    quadratic form is expanded about ``c = centre``, ``x' = x − c``, ``μ' = μ − c``, ``Λ = L⁻ᵀ
-    L⁻¹``:
+    factors are inverted once (``L⁻¹``, ``[*S, D, D]``) and, in float64, the quadratic form is
+    expanded about ``c = centre``, ``x' = x − c``, ``μ' = μ − c``, ``Λ = L⁻ᵀ L⁻¹``:
 
         (x' − μ')ᵀ Λ (x' − μ') = Σ_{i≤j} (2 − [i = j]) Λ_ij x'_i x'_j − 2 (Λ μ')ᵀ x' + ‖L⁻¹ μ'‖²,
 
@@ -285,12 +285,18 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
     + D + 1]`` with the slots' coefficients ``[.., prod(S)]``, with no ``[prod(B), prod(S) D]``
     intermediate (``L⁻¹ x − L⁻¹ μ`` of every element and slot, squared and summed: 6x as long
     at the embedding's D = 8 on this project's 2-core machine, 78 against 12 ms for 19 780
-    values and 47 slots). Rounding: about ε (‖L⁻¹ x'‖² + ‖L⁻¹ μ'‖²) absolute, near ε times the
-    distance where the values and slots lie near the centre (:meth:`GaussianPosition.
-    log_predictive` gives its prior mean ``m0``); clamped at 0. The centre is a constant, not
-    taken from the slots, so a slot's distance does not depend on the other slots of the call
-    (the filter's lineages are checked to the bit against the per-particle filter). Else one
-    LAPACK solve per factor with the ``B`` leading elements as its right-hand sides.
+    values and 47 slots). Rounding: about ε λ_max(Λ) ‖x'‖² absolute (the square of the
+    factor's condition number enters, which the transformed values do not carry): near ε
+    times the distance for well-conditioned slots near the centre
+    (:meth:`GaussianPosition.log_predictive` gives its prior mean ``m0``), 6·10⁻⁸ for a slot
+    of variances 1 and 10⁻⁸ (review's measurement); clamped at 0. In other dtypes (float32,
+    the default on CUDA, where that would be 10⁻³ on distances of 10) the transformed values
+    ``[x, 1] @ [L⁻ᵀ; −(L⁻¹ μ)ᵀ]`` are squared and summed instead. The centre is a constant,
+    not taken from the slots, so a slot's distance does not depend on the other slots of the
+    call mathematically (the filter's lineages are checked to the bit against the
+    per-particle filter, which one product with more columns could in principle round
+    otherwise). Else one LAPACK solve per factor with the ``B`` leading elements as its
+    right-hand sides.
     """
     if tril.shape[-1] == 2:
         y1 = (x[..., 0] - loc[..., 0]) / tril[..., 0, 0]
@@ -301,6 +307,13 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
     if x.dim() > len(S) and all(d == 1 for d in x_slots):
         eye = torch.eye(D, dtype=tril.dtype, device=tril.device).expand_as(tril)
         inverse = torch.linalg.solve_triangular(tril, eye, upper=False)  # L⁻¹ [*S, D, D]
+        batch = x.shape[: x.dim() - 1 - len(S)]
+        flat = x.reshape(-1, D)
+        if tril.dtype != torch.float64:
+            shift = (inverse @ loc.unsqueeze(-1)).squeeze(-1)  # L⁻¹ μ [*S, D]
+            weights = torch.cat([inverse.reshape(-1, D).T, -shift.reshape(1, -1)])  # [D + 1, S D]
+            y = torch.cat([flat, torch.ones_like(flat[:, :1])], 1) @ weights  # L⁻¹ x − L⁻¹ μ
+            return y.pow_(2).reshape(*batch, *S, D).sum(-1)
         centre = loc.new_zeros(D) if centre is None else centre.to(loc)  # c [D]
         shift = (inverse @ (loc - centre).unsqueeze(-1)).squeeze(-1)  # L⁻¹ μ' [*S, D]
         precision = inverse.mT @ inverse  # Λ [*S, D, D]
@@ -313,8 +326,7 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
                 shift.pow(2).sum(-1).reshape(1, -1),  # ‖L⁻¹ μ'‖²
             ]
         )  # [D (D + 1) / 2 + D + 1, prod(S)]
-        batch = x.shape[: x.dim() - 1 - len(S)]
-        flat = x.reshape(-1, D) - centre
+        flat = flat - centre
         features = torch.cat([flat[:, i] * flat[:, j], flat, torch.ones_like(flat[:, :1])], 1)
         return (features @ weights).clamp_(min=0.0).reshape(*batch, *S)
     diff = x - loc

@@ -68,8 +68,8 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   :meth:`EPIGProblem._other_units`). A key's ``G[m ≠ m*] = logaddexp(LSE_{o≠o*} Λ_t[m, o],
   Λ_t[m, o*] + κ + ΔO)`` (the first line above) differs from its column ``(d, o*)``'s
   only by ``ΔO``, one number per target, so the sums are built in linear space from the
-  columns' (:class:`ColumnSums`, once per decision): ``α Σ_m e^{rest} p(s_t | m) + β Σ_m
-  e^{col} p(s_t | m)``, two scalars per key and target, with no log, ``exp`` or product over
+  columns' (:class:`ColumnSums`, once per decision): ``α Σ_m e^{rest − ρ} p(s_t | m) + β
+  Σ_m e^{col − χ} p(s_t | m)``, two scalars per key and target, with no log, ``exp`` or product over
   the units per key. Cost ``O(D (L K)² + A D L K + D O T M V + N_k T V + N T V + A U T V²)``
   for ``N <= A D L K`` kept triples with ``N_k <= N`` keys (13 399 keys for 38 925 triples on
   benchmarks/decision.py's state), ``T`` targets and ``U`` distinct units (the cell
@@ -77,7 +77,8 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   ``Q`` of every triple, then the joint summed per candidate and own unit, since ``p(s_a |
   m*)`` and the updated pair depend on a triple only through ``m*``); memory ``O(N_c T max(M,
   V) + A_c U T V + A_c T V²)`` per chunk of candidates, chunked to ``max_elements`` (the
-  target tables ``[T, D, L, K]`` and the columns' sums ``[D O, T, M + V]`` are held whole).
+  target tables ``[T, D, L, K]`` and the columns' sums, ``2 D O T (M + V + 2)`` values, are
+  held whole).
 - ``mode="sample"`` (multiword sentences, no finite support). The kept triples of a
   candidate are first summed into coefficients of its distinct units (:class:`UnitMixture`):
   for each *own unit* ``u*`` (a triple's own unit) ``c(u*) = Σ_{n: u*_n = u*} μ_n`` and
@@ -345,7 +346,6 @@ class Triples:
     def logits(self, n: Tensor, target: Tensor) -> Tensor:
         """``G[n, target]``, the target's log unit weights after the update: ``[*B, M]`` for
         triple indices ``n`` and targets ``target`` (broadcast together to ``[*B]``)."""
-        n, target = torch.broadcast_tensors(n, target)
         return self._with_own(self.key_logits(self.key[n], target), n, target)
 
     def all_logits(self) -> Tensor:
@@ -373,7 +373,15 @@ class ColumnSums:
     ``exp(G[m ≠ m*] − peak)``, with ``peak = max(ρ, χ + ΔO)``, are then ``α E_rest + β E_col``
     with ``α = exp(ρ − peak)``, ``β = exp(χ + ΔO − peak)`` (one of them 1), and their sums
     ``α Σ E_rest + β Σ E_col``: two numbers per key and target instead of the ``M`` logs,
-    ``exp`` and the product over the units of every key."""
+    ``exp`` and the product over the units of every key. Held whole, ``2 D O T (M + V + 2)``
+    values, outside ``max_elements`` (like the target tables).
+
+    Attributes:
+        rest_peak, col_peak: ``[D O, T]`` ``ρ`` and ``χ`` (``-inf`` where every unit is).
+        rest_exp, col_exp: ``[D O M, T]`` ``E_rest`` and ``E_col``, row ``c M + m``.
+        rest_sum, col_sum: ``[D O, T]`` their sums over the units.
+        rest_lik, col_lik: ``[D O, T, V]`` ``Σ_m E p(v | m)``.
+    """
 
     rest_peak: Tensor
     col_peak: Tensor
@@ -432,6 +440,7 @@ class EPIGProblem:
         # the columns' tables of Triples: LSE_{o ≠ o*} Λ_t[m, o] and Λ_t[m, o*] + κ, [D O*, T, M]
         self.rest = self._leave_one_out(lam_t).permute(1, 3, 0, 2).flatten(0, 1).contiguous()
         self.col = (self.lam_by_o + self.kappa_column.unsqueeze(2)).flatten(0, 1)
+        self.column_units = tables.unit_inverse.repeat_interleave(self.O, 0)  # [D O, M]
 
     # -- shared tables ----------------------------------------------------------------------------
     def _log_terms(self, values: dict[str, Tensor]) -> Tensor:
@@ -619,9 +628,7 @@ class EPIGProblem:
         out = torch.empty(A, device=tables.device, dtype=tables.dtype)
         # per triple: π', Q [T, V]; per candidate: the sums per own unit [U, T, V], P [T, V, V]
         sizes = dict(extra=T * V, fixed=U * T * V + T * V * V)
-        sums = ColumnSums.of(
-            self.rest, self.col, tables.unit_inverse.repeat_interleave(self.O, 0), first.T
-        )
+        sums = ColumnSums.of(self.rest, self.col, self.column_units, first.T)
         for a0, a1, log_post, kept in self.chunks(**sizes):
             t = self.triples(a0, a1, log_post, kept)
             size = a1 - a0

@@ -1,11 +1,13 @@
-"""spcoae_torch/allocator.py: after ``retain_freed_memory`` a planner-chunk-sized buffer
-(33 MB) comes from glibc's heap, not from its own ``mmap``; read from glibc's own accounting
-(``mallinfo2``: ``hblkhd``, the bytes in mmapped blocks), each case in a fresh interpreter so
-the test process's allocator is not the one measured. No timing."""
+"""spcoae_torch/allocator.py: after ``retain_freed_memory`` a buffer of the planners' chunk size
+(2²² float64 values, 32 MiB), freed and allocated again (after two such, while the heap grows
+to hold it), comes from glibc's heap with its pages already there, not from a fresh ``mmap``
+whose pages fault in again (checked: a 30 MiB mmap threshold fails here). Read from glibc's own
+accounting (``mallinfo2``: ``hblkhd``, the bytes in mmapped blocks) and the kernel's
+(``ru_minflt``, minor page faults), each case in a fresh interpreter so the test process's
+allocator is not the one measured. No timing."""
 
 from __future__ import annotations
 
-import ctypes.util
 import os
 import subprocess
 import sys
@@ -15,7 +17,7 @@ import pytest
 from spcoae_torch import allocator
 
 PROBE = """
-import ctypes, sys
+import ctypes, resource, sys
 import torch
 from spcoae_torch.allocator import retain_freed_memory
 
@@ -27,53 +29,55 @@ class Info(ctypes.Structure):
 libc = ctypes.CDLL(None)
 libc.mallinfo2.restype = Info
 applied = retain_freed_memory() if sys.argv[1] == "retain" else False
-before = libc.mallinfo2().hblkhd
-chunk = torch.zeros(20670, 200, dtype=torch.float64)  # an Experiment II chunk's bags, 33 MB
-print(applied, libc.mallinfo2().hblkhd - before)
+for _ in range(2):  # the heap grows to hold it (twice, here)
+    chunk = torch.zeros(1 << 22, dtype=torch.float64)  # a planner chunk, 32 MiB
+    del chunk
+before, faults = libc.mallinfo2().hblkhd, resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+chunk = torch.zeros(1 << 22, dtype=torch.float64)  # the next one
+faults = resource.getrusage(resource.RUSAGE_SELF).ru_minflt - faults
+print(applied, libc.mallinfo2().hblkhd - before, faults)
 """
+PAGES = (1 << 22) * 8 // 4096  # the buffer's 4 KiB pages: 8192
 
 
-def probe(mode: str, **env: str) -> tuple[bool, int]:
-    """``(applied, bytes newly in mmapped blocks)`` while the 33 MB buffer is held."""
+def probe(mode: str, **env: str) -> tuple[bool, int, int]:
+    """``(applied, bytes newly in mmapped blocks, minor page faults)`` for the third buffer."""
     out = subprocess.run(
         [sys.executable, "-c", PROBE, mode],
         capture_output=True, text=True, check=True, env={**os.environ, **env},
     )  # fmt: skip
-    applied, mapped = out.stdout.split()
-    return applied == "True", int(mapped)
+    applied, mapped, faults = out.stdout.split()
+    return applied == "True", int(mapped), int(faults)
 
 
-def glibc_with_mallinfo2() -> bool:
-    name = ctypes.util.find_library("c")
-    if name is None:
-        return False
-    libc = ctypes.CDLL(name)
-    return hasattr(libc, "gnu_get_libc_version") and hasattr(libc, "mallinfo2")
-
-
+version = allocator.glibc_version()
 needs_glibc = pytest.mark.skipif(
-    not glibc_with_mallinfo2(), reason="glibc >= 2.33 (mallinfo2) is needed to read its accounting"
+    version is None or version < (2, 35),
+    reason=f"glibc >= 2.35 is what retain_freed_memory acts on (this C library: {version})",
 )
 
 
 @needs_glibc
 def test_a_chunk_sized_buffer_comes_from_the_heap_once_retained():
-    applied, mapped = probe("retain")
+    applied, mapped, faults = probe("retain")
     assert applied
     assert mapped < 1 << 20
-    applied, mapped = probe("default")  # glibc's own default: the buffer is its own mmap
+    assert faults < PAGES // 8
+    applied, mapped, faults = probe("default")  # glibc's own: each such buffer its own mmap
     assert not applied
-    assert mapped >= 33_000_000
+    assert mapped >= 1 << 25
+    assert faults >= PAGES
 
 
 @needs_glibc
 def test_spcoae_malloc_default_leaves_the_allocator_alone():
-    applied, mapped = probe("retain", SPCOAE_MALLOC="default")
+    applied, mapped, _ = probe("retain", SPCOAE_MALLOC="default")
     assert not applied
-    assert mapped >= 33_000_000
+    assert mapped >= 1 << 25
 
 
-def test_without_glibc_it_does_nothing(monkeypatch):
-    monkeypatch.setattr(allocator.ctypes.util, "find_library", lambda name: None)
+@pytest.mark.parametrize("found", [None, (2, 31)])
+def test_without_glibc_2_35_it_does_nothing(monkeypatch, found):
+    monkeypatch.setattr(allocator, "glibc_version", lambda: found)
     monkeypatch.delenv(allocator.ENV_VAR, raising=False)
     assert allocator.retain_freed_memory() is False

@@ -105,6 +105,29 @@ def test_far_from_the_origin_the_expanded_form_keeps_its_digits(D):
     assert np.abs(origin.numpy() - want).max() > 1e-9  # what the centre is for
 
 
+def test_in_float32_a_narrow_slot_keeps_its_digits():
+    """float32 (the default on CUDA), D = 8, slots of variances 1 to 10⁻⁵ in random directions,
+    values drawn from them (distances about 8): :func:`mahalanobis` equals the float64
+    triangular solve to 1e-4 relative. The expanded quadratic form in float32 carries about
+    ε λ_max(Λ) ‖x‖² (checked: it is 2e-2 off here), so float32 takes the transformed values."""
+    rng = np.random.default_rng(5)
+    D, S, B = 8, 4, 50
+    q = np.linalg.qr(rng.normal(size=(S, D, D)))[0]
+    variances = np.geomspace(1.0, 1e-5, D)
+    tril = np.linalg.cholesky(q * variances @ q.transpose(0, 2, 1))
+    loc = rng.normal(size=(S, D))
+    slot = rng.integers(S, size=B)
+    x = loc[slot] + np.einsum("bij,bj->bi", tril[slot], rng.normal(size=(B, D)))
+    want = np.stack(
+        [[(solve_triangular(tril[s], x[b] - loc[s], lower=True) ** 2).sum() for s in range(S)]
+         for b in range(B)]
+    )  # fmt: skip
+    tril, loc, x = (torch.as_tensor(a, dtype=torch.float32) for a in (tril, loc, x))
+    got = mahalanobis(tril, loc, x[:, None])
+    assert got.dtype == torch.float32
+    np.testing.assert_allclose(got.double().numpy(), want, rtol=1e-4)
+
+
 @pytest.mark.parametrize("D", [2, 3])
 def test_stats_with_their_own_batch_dims(D):
     """Stats ``[B, R, K, ...]`` (a planner's pseudo-updated statistics) with ``x [B, R, D]``:

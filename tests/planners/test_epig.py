@@ -344,7 +344,6 @@ def test_the_other_units_taken_per_key_equal_the_softmax_and_fall_back_where_dig
     problem = EPIGProblem(inputs, planner.target_values(inputs), planner)
     values, V = problem.tables.support(planner.max_support)
     lik = problem.tables.unit_log_likelihood(values, V).exp().T  # p(v | u): [U, V]
-    units = problem.tables.unit_inverse.repeat_interleave(problem.O, 0)  # per column
     (chunk,) = problem.chunks()
     t = problem.triples(*chunk)
     N, T = t.own.shape
@@ -365,7 +364,7 @@ def test_the_other_units_taken_per_key_equal_the_softmax_and_fall_back_where_dig
     col[column, :, unit] += 40.0
     dominated = dataclasses.replace(t, rest=rest, col=col)
     for case in (t, dominated):
-        sums = ColumnSums.of(case.rest, case.col, units, lik)
+        sums = ColumnSums.of(case.rest, case.col, problem.column_units, lik)
         q, own = EPIGProblem._other_units(case, sums, lik, u_star, mass)
         q_ref, own_ref = reference(case)
         torch.testing.assert_close(q, q_ref, rtol=0, atol=1e-14)
