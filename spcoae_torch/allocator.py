@@ -8,8 +8,9 @@ size their chunks to ``max_elements`` = 2²² values, 32 MiB in float64 (planner
 a decision allocates and frees such chunks again and again. On this project's 2-core machine a
 2²²-value float64 ``torch.zeros`` took about 30 ms each time (its own ``mmap``) and 3 ms once
 served from the heap, and a decision at Experiment II scale took 65 000 to 98 000 minor page
-faults (250 to 380 MB of zero-filled pages) by default and none once retained
-(``resource.getrusage``'s ``ru_minflt`` around one decision, after a first one).
+faults (250 to 380 MB of zero-filled pages) by default and 0 to 5 773 once retained
+(``resource.getrusage``'s ``ru_minflt`` around each of three decisions, the first included
+by default; once retained the first took 27 662).
 
 :func:`retain_freed_memory` sets glibc's mmap threshold to :data:`MMAP_THRESHOLD` and its trim
 threshold to :data:`TRIM_THRESHOLD` (``mallopt``; either one also turns glibc's dynamic

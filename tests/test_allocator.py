@@ -1,10 +1,13 @@
 """spcoae_torch/allocator.py: after ``retain_freed_memory`` a buffer of the planners' chunk size
-(2²² float64 values, 32 MiB), freed and allocated again (after two such, while the heap grows
-to hold it), comes from glibc's heap with its pages already there, not from a fresh ``mmap``
-whose pages fault in again (checked: a 30 MiB mmap threshold fails here). Read from glibc's own
-accounting (``mallinfo2``: ``hblkhd``, the bytes in mmapped blocks) and the kernel's
-(``ru_minflt``, minor page faults), each case in a fresh interpreter so the test process's
-allocator is not the one measured. No timing."""
+(2²² float64 values, 32 MiB), freed and allocated again, comes from glibc's heap, not from a
+fresh ``mmap`` (checked: a 30 MiB mmap threshold fails here); by default it is its own
+``mmap`` every time, whose 8192 pages all fault in again. Read from glibc's own accounting
+(``mallinfo2``: ``hblkhd``, the bytes in mmapped blocks) and the kernel's (``ru_minflt``,
+minor page faults), each case in a fresh interpreter so the test process's allocator is not
+the one measured. No timing. On the heap the pages are mostly already there, but not always
+(a third such buffer faulted all its pages in again in 1 of 3 runs of a fresh CI clone, and
+in 8 runs of seven buffers, 5 of the 40 after the first two did), so the heap's page faults are
+not asserted."""
 
 from __future__ import annotations
 
@@ -59,10 +62,9 @@ needs_glibc = pytest.mark.skipif(
 
 @needs_glibc
 def test_a_chunk_sized_buffer_comes_from_the_heap_once_retained():
-    applied, mapped, faults = probe("retain")
+    applied, mapped, _ = probe("retain")
     assert applied
     assert mapped < 1 << 20
-    assert faults < PAGES // 8
     applied, mapped, faults = probe("default")  # glibc's own: each such buffer its own mmap
     assert not applied
     assert mapped >= 1 << 25
