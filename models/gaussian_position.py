@@ -288,10 +288,12 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
     values and 47 slots). Rounding: about ε λ_max(Λ) ‖x'‖² absolute (the square of the
     factor's condition number enters, which the transformed values do not carry): near ε
     times the distance for well-conditioned slots near the centre
-    (:meth:`GaussianPosition.log_predictive` gives its prior mean ``m0``), 6·10⁻⁸ for a slot
-    of variances 1 and 10⁻⁸ (review's measurement); clamped at 0. In other dtypes (float32,
-    the default on CUDA, where that would be 10⁻³ on distances of 10) the transformed values
-    ``[x, 1] @ [L⁻ᵀ; −(L⁻¹ μ)ᵀ]`` are squared and summed instead. The centre is a constant,
+    (:meth:`GaussianPosition.log_predictive` gives its prior mean ``m0``); at D = 8, values 3
+    from a slot's mean along its widest axis (distances about 9), 7·10⁻¹² absolute for
+    variances 1 to 10⁻⁴ and 3·10⁻⁷ for 1 to 10⁻⁸; clamped at 0. In other dtypes (float32, the
+    default on CUDA, where the expanded form was 2·10⁻² relative off for variances 1 to 10⁻⁵,
+    tests/models/test_student_t_density.py) the transformed values ``[x, 1] @ [L⁻ᵀ; −(L⁻¹
+    μ)ᵀ]`` are squared and summed instead. The centre is a constant,
     not taken from the slots, so a slot's distance does not depend on the other slots of the
     call mathematically (the filter's lineages are checked to the bit against the
     per-particle filter, which one product with more columns could in principle round

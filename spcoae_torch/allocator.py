@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import ctypes
 import os
-from collections.abc import Callable
 
 #: Requests below this are served from the heap (glibc's ``M_MMAP_THRESHOLD``).
 MMAP_THRESHOLD = 64 << 20
@@ -47,9 +46,11 @@ def retain_freed_memory() -> bool:
     ``False`` where ``$SPCOAE_MALLOC`` is ``default`` or the C library is not glibc >= 2.35."""
     if os.environ.get(ENV_VAR, "").strip().lower() == "default":
         return False
-    mallopt = _glibc_mallopt()
-    if mallopt is None:
+    version = glibc_version()
+    if version is None or version < (2, 35):
         return False
+    mallopt = ctypes.CDLL(None).mallopt
+    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
     mapped = bool(mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD))
     trimmed = bool(mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD))
     return mapped and trimmed
@@ -64,13 +65,3 @@ def glibc_version() -> tuple[int, int] | None:
     version.restype = ctypes.c_char_p
     major, minor = version().decode().split(".")[:2]
     return int(major), int(minor)
-
-
-def _glibc_mallopt() -> Callable[[int, int], int] | None:
-    """glibc's ``mallopt``, or ``None`` where the C library is not glibc >= 2.35."""
-    version = glibc_version()
-    if version is None or version < (2, 35):
-        return None
-    mallopt = ctypes.CDLL(None).mallopt
-    mallopt.argtypes, mallopt.restype = [ctypes.c_int, ctypes.c_int], ctypes.c_int
-    return mallopt
