@@ -223,13 +223,31 @@ class BagOfWords(Component):
         a = self._pad(stats["counts"]) + self.beta
         return {"W": a / a.sum(-1, keepdim=True)}
 
-    def _lengths(self, count: int, generator: torch.Generator) -> Tensor:
-        """Words per pseudo-utterance ``[count]``: fixed, or drawn from the lengths seen."""
+    def _lengths(self, count: int, generator: torch.Generator) -> tuple[Tensor, int]:
+        """Words per pseudo-utterance ``[count, 1]`` (fixed, or drawn from the lengths seen)
+        and the longest of them (0 when there are none)."""
         device = generator.device
         if self.pseudo_length != "observed":
-            return torch.full((count,), int(self.pseudo_length), device=device)
-        seen = torch.tensor(self.lengths or [1], device=device)
-        return seen[torch.randint(len(seen), (count,), generator=generator, device=device)]
+            lengths = torch.full((count,), int(self.pseudo_length), device=device)
+        else:
+            seen = torch.tensor(self.lengths or [1], device=device)
+            lengths = seen[torch.randint(len(seen), (count,), generator=generator, device=device)]
+        return lengths.unsqueeze(-1), int(lengths.max()) if lengths.numel() else 0
+
+    def _draw_words(
+        self, a: Tensor, rows: Tensor, generator: torch.Generator
+    ) -> tuple[Tensor, Tensor]:
+        """The words of pseudo-utterances drawn i.i.d. from the posterior means ``a [Q, G]``
+        (``t + β``, the paper's predictive) of rows ``rows [N]``: ``words [N, W]`` (long) and
+        ``spoken [N, W]`` (bool, a bag's first ``length`` words), ``W`` the longest bag."""
+        lengths, longest = self._lengths(rows.shape[0], generator)
+        if longest == 1:  # torch's one-sample path (an exponential race): its draws as before
+            words = torch.multinomial(a[rows], 1, replacement=True, generator=generator)
+        elif longest > 1:
+            words = _draw_from_rows(a, rows, longest, generator)
+        else:  # no draw asked, or only empty utterances heard: every bag is empty
+            words = torch.zeros(rows.shape[0], 0, dtype=torch.long, device=a.device)
+        return words, torch.arange(longest, device=a.device) < lengths
 
     def sample(self, stats: Stats, slot: Tensor, generator: torch.Generator) -> Tensor:
         """Pseudo-utterances ``[*B, R, G]`` (counts) of :attr:`pseudo_length` words."""
@@ -239,26 +257,34 @@ class BagOfWords(Component):
         if G == 0:  # no word known yet: the only utterance is the empty bag
             return a.new_zeros(*batch, R, 0)
         rows = (slot + torch.arange(R, device=a.device) * L).reshape(-1)  # (r, l) of each: [N]
-        N = rows.shape[0]
-        lengths = self._lengths(N, generator).unsqueeze(-1)  # [N, 1]
-        longest = int(lengths.max()) if lengths.numel() else 0
-        counts = a.new_zeros(N, G)
-        if longest == 0:  # no draw asked, or only empty utterances heard: every bag is empty
-            return counts.reshape(*batch, R, G)
+        counts = a.new_zeros(rows.shape[0], G)
         if self.predictive == "paper":  # words i.i.d. from the posterior mean
-            if longest == 1:  # torch's one-sample path (an exponential race): its draws as before
-                alpha = a.reshape(R * L, G)[rows]  # [N, G]
-                words = torch.multinomial(alpha, 1, replacement=True, generator=generator)
-            else:
-                words = _draw_from_rows(a.reshape(R * L, G), rows, longest, generator)
-            spoken = torch.arange(longest, device=a.device) < lengths
+            words, spoken = self._draw_words(a.reshape(R * L, G), rows, generator)
             counts.scatter_add_(-1, words, spoken.to(counts.dtype))
-        else:  # Polya urn: each word drawn joins the counts
-            alpha = a.reshape(R * L, G)[rows]  # [N, G]
-            for b in range(longest):
-                word = torch.multinomial(alpha + counts, 1, generator=generator)
-                counts.scatter_add_(-1, word, (lengths > b).to(counts.dtype))
+            return counts.reshape(*batch, R, G)
+        lengths, longest = self._lengths(rows.shape[0], generator)
+        alpha = a.reshape(R * L, G)[rows]  # [N, G]
+        for b in range(longest):  # Polya urn: each word drawn joins the counts
+            word = torch.multinomial(alpha + counts, 1, generator=generator)
+            counts.scatter_add_(-1, word, (lengths > b).to(counts.dtype))
         return counts.reshape(*batch, R, G)
+
+    def sample_log_predictive(
+        self, unique: Stats, slot: Tensor, generator: torch.Generator
+    ) -> Tensor:
+        """:meth:`Component.sample_log_predictive` for the paper's predictive: the words that
+        :meth:`sample` draws (the same, from the same generator), each bag scored as
+        ``Σ_{k < |S|} log W_{u w_k}`` (the plug-in product of Eq. S_n, ``log W_ug = log(t_ug +
+        β) − log(t_u + G β)``, Appendix A.4) by gathering rows of the ``[G, U]`` table, with no
+        ``[N, G]`` counts nor their dense product. Equal to :meth:`sample` then
+        :meth:`log_predictive` to rounding (the order of the sum). The Pólya predictive, and a
+        vocabulary still empty, take the default."""
+        counts = self._pad(unique["counts"])[:, 0]  # [U, G]
+        if self.predictive != "paper" or counts.shape[-1] == 0:
+            return super().sample_log_predictive(unique, slot, generator)
+        words, spoken = self._draw_words(counts + self.beta, slot, generator)
+        log_w = torch.log(counts + self.beta) - self._log_normaliser(counts.sum(-1)).unsqueeze(-1)
+        return _sum_of_rows(log_w.T, torch.where(spoken, words, counts.shape[-1]))
 
     def entropy(self, stats: Stats) -> Tensor:
         """Entropy of Dir(t_l + β) over the current vocabulary, per slot ``[.., R, L]``.
@@ -308,3 +334,24 @@ def _draw_from_rows(weights: Tensor, rows: Tensor, num: int, generator: torch.Ge
     )
     index = torch.searchsorted((cdf + start).reshape(-1), shift + uniforms, right=True)
     return (index - rank.unsqueeze(-1) * G).clamp_(0, G - 1)
+
+
+#: Bags per block of :func:`_sum_of_rows` (its ``[block, U]`` partial sums stay in the cache).
+BLOCK = 4096
+
+
+def _sum_of_rows(table: Tensor, index: Tensor) -> Tensor:
+    """``out[n] = Σ_k table[index[n, k]]``, with ``index`` ``== G`` adding nothing: ``table [G,
+    U]``, ``index [N, W]`` long in ``[0, G]`` -> ``[N, U]``. One ``index_select`` and add per
+    ``k`` into a block of ``BLOCK`` rows (no ``[N, W, U]`` intermediate)."""
+    G, U = table.shape
+    N, W = index.shape
+    padded = torch.cat([table, table.new_zeros(1, U)]).contiguous()  # row G adds 0
+    out = table.new_zeros(N, U)
+    columns = index.T.contiguous()  # [W, N]
+    for n0 in range(0, N if W else 0, BLOCK):
+        block = out[n0 : n0 + BLOCK]
+        torch.index_select(padded, 0, columns[0, n0 : n0 + BLOCK], out=block)
+        for k in range(1, W):
+            block += padded.index_select(0, columns[k, n0 : n0 + BLOCK])
+    return out

@@ -124,6 +124,22 @@ class Component(ABC):
     def sample(self, stats: Stats, slot: Tensor, generator: torch.Generator) -> Tensor:
         """Pseudo-observations from the posterior predictive of ``slot [*B, R]``."""
 
+    def sample_log_predictive(
+        self, unique: Stats, slot: Tensor, generator: torch.Generator
+    ) -> Tensor:
+        """Draw one pseudo-observation ``x_n`` from slot ``slot[n]`` (long ``[N]``, ``< U``) of
+        ``unique`` (``U`` one-slot particles ``[U, 1, ...]``, :meth:`unique_slots`' form) and
+        score it under every one of them: ``log p(x_n | unique u)``, ``[N, U]``.
+
+        The planners' pseudo-observations of Eq. draw_Z_X_a against the distinct slots. The
+        default is exactly :meth:`sample` on one particle whose slots are the ``U`` rows,
+        then :meth:`log_predictive`; a component may override it to score its draws without
+        their dense events (the bag of words: the words drawn, not their counts), drawing the
+        same values from the same generator."""
+        drawing = {key: t.transpose(0, 1) for key, t in unique.items()}  # [1, U, ...]
+        x = self.sample(drawing, slot.unsqueeze(-1), generator)  # [N, 1, *event]
+        return self.log_predictive(unique, x)[..., 0]
+
     @abstractmethod
     def entropy(self, stats: Stats) -> Tensor:
         """Entropy of the posterior of this modality's parameters per slot: ``[..., R, S]``."""

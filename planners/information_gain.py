@@ -58,15 +58,16 @@ draws ``n_d J`` pseudo-observations, Algorithm 2's law: the support sampler as t
 those draws over the support (``V − 1`` binomials per candidate and distinct particle), the
 component sampler ``J`` per original particle.
 
-Cost (sample mode, through ``Component.sample``): ``A R J`` pseudo-observations, each evaluated
-against the ``U`` distinct slot tables of the sampled modalities (``U <= R M``, ``M = L`` for
-words, see :mod:`spcoae_torch.planners.tables`): ``O(A R J (U + M + E))`` with ``E`` the
-elements of one pseudo-observation (``G`` for a bag of words) plus ``O(A D L K)`` for the
-mixture weights. Exact or support-drawn: ``O(A D V M)`` with ``V`` the support size. Pooled:
-``U J`` pseudo-observations against ``U`` units once (a ``[J, U, U]`` table, not chunked), then
-``O(A (D M J M + U J U))``. Memory: chunks over candidates and particles keep every
-intermediate under ``max_elements`` elements (or one candidate's
-``[R, L, K]`` if larger); a component's ``log_predictive`` may allocate more internally (the
+Cost (sample mode, through ``Component.sample``): ``A R J`` pseudo-observations, each drawn and
+evaluated against the ``U`` distinct slot tables of the sampled modalities (``U <= R M``, ``M
+= L`` for words, see :mod:`spcoae_torch.planners.tables`; ``Component.sample_log_predictive``):
+``O(A R J (E U + M))`` with ``E`` the elements of one pseudo-observation that its score reads
+(the ``W`` words drawn for the bag of words' plug-in product, ``G`` for its Pólya predictive)
+plus ``O(A D L K)`` for the mixture weights. Exact or support-drawn: ``O(A D V M)`` with ``V``
+the support size. Pooled: ``U J`` pseudo-observations against ``U`` units once (a ``[J, U, U]``
+table, not chunked), then ``O(A (D M J M + U J U))``. Memory: chunks over candidates and
+particles keep every intermediate under ``max_elements`` elements (or one candidate's ``[R, L,
+K]`` if larger); a component's ``log_predictive`` may allocate more internally (the
 Pólya word predictive allocates ``[N, U, G]``).
 """
 
@@ -344,10 +345,9 @@ class ComponentSampler(Sampler):
                 rows = drawing[e0 : e0 + r_block]
                 R_b = rows.shape[0]
                 block = t.coef[:, rows]
-                values, _ = tables.sample(block, rows, J, generator)  # [A_c, J, R_b, *event]
-                N = A_c * J * R_b
-                flat = {name: v.reshape(N, *v.shape[3:]) for name, v in values.items()}
-                log_lik = tables.unit_log_likelihood(flat, N).reshape(A_c, J * R_b, U)
+                # log p(S | u) of the pseudo-observations S ~ p(S | x_a, Z^r): [A_c, J R_b, U]
+                log_lik = tables.sample_log_likelihood(block, rows, J, generator)
+                log_lik = log_lik.reshape(A_c, J * R_b, U)
                 den = log_einsum("anu,aux->anx", log_lik, t.log_c.unsqueeze(-1)).reshape(
                     A_c, J, R_b
                 )

@@ -430,6 +430,17 @@ class PseudoObservationTables:
         }
         return values, size
 
+    def _draw_units(
+        self, logits: Tensor, rows: Tensor | None, num: int, generator: torch.Generator
+    ) -> tuple[Tensor, Tensor]:
+        """The unit ``m [A, num, R_b]`` of each pseudo-observation, ``(l, k) ~ p(C, i | x_a,
+        Z^r)`` from ``logits`` ``b [A, R_b, M]`` of the particles ``rows``, and its distinct
+        unit ``u < U``, ``[A num R_b]``."""
+        units = categorical(logits, generator, num).permute(0, 2, 1)  # [A, num, R_b]
+        inverse = self.unit_inverse if rows is None else self.unit_inverse[rows]  # [R_b, M]
+        distinct = inverse.expand(units.shape[0], num, -1, -1).gather(-1, units.unsqueeze(-1))
+        return units, distinct.reshape(-1)
+
     def sample(
         self,
         logits: Tensor,
@@ -449,17 +460,31 @@ class PseudoObservationTables:
             ``m [A, num, R_b]`` each was drawn from (``(l, k) ~ p(C, i | x_a, Z^r)``, then
             ``S ~ p(S | l, k, Z^r)``, the draw of Eq. draw_Z_X_a).
         """
-        units = categorical(logits, generator, num).permute(0, 2, 1)  # [A, num, R_b]
-        inverse = self.unit_inverse if rows is None else self.unit_inverse[rows]  # [R_b, M]
-        distinct = inverse.expand(units.shape[0], num, -1, -1).gather(-1, units.unsqueeze(-1))
+        units, distinct = self._draw_units(logits, rows, num, generator)
         values = {}
         for c in self.sampled:  # from one "particle" whose slots are c's distinct slots
-            index = self.unit_slot[c.name]
-            slot = distinct if index is None else index[distinct]  # [A, num, R_b, 1]
+            slot = self.component_slots(distinct, c).unsqueeze(-1)  # [A num R_b, 1]
             unique = {key: t.transpose(0, 1) for key, t in self.slots[c.name].unique.items()}
-            x = c.sample(unique, slot.reshape(-1, 1), generator)  # [A num R_b, 1, *event]
+            x = c.sample(unique, slot, generator)  # [A num R_b, 1, *event]
             values[c.name] = x.reshape(*units.shape, *x.shape[2:])
         return values, units
+
+    def sample_log_likelihood(
+        self, logits: Tensor, rows: Tensor | None, num: int, generator: torch.Generator
+    ) -> Tensor:
+        """``log p(S | u)`` against every distinct unit of the pseudo-observations that
+        :meth:`sample` draws with the same arguments and generator state (the same draws), as
+        :meth:`unit_log_likelihood` of them, through each component's
+        ``sample_log_predictive`` (no dense events where a component scores its draws
+        itself): ``[A, num, R_b, U]``."""
+        units, distinct = self._draw_units(logits, rows, num, generator)
+        per_component = {
+            c.name: c.sample_log_predictive(
+                self.slots[c.name].unique, self.component_slots(distinct, c), generator
+            )
+            for c in self.sampled
+        }
+        return self.unit_sum(per_component, distinct.shape[0]).reshape(*units.shape, self.U)
 
     @property
     def event_numel(self) -> int:

@@ -250,3 +250,22 @@ def test_log_predictive_after_is_update_then_log_predictive(case):
             after = c.update(row, added[n].unsqueeze(0), zero)
             expected[n, q] = c.log_predictive(after, x[n].unsqueeze(0))[0, 0]
     torch.testing.assert_close(result, expected, rtol=1e-12, atol=1e-12)
+
+
+def test_sample_log_predictive_scores_the_draws_of_sample(case):
+    """``sample_log_predictive`` (the planners' pseudo-observations against every distinct
+    slot) draws what ``sample`` draws on one particle whose slots are the distinct ones, from
+    the same generator, and scores it by ``log_predictive``."""
+    c = case.make()
+    xs = encoded(c, case.observations)
+    stats = c.init_stats(1, S, device=CPU, dtype=F64)
+    for n, x in enumerate(xs):
+        stats = c.update(stats, x.unsqueeze(0), torch.tensor([n % (S - 1)]))  # slot S-1 empty
+    unique = {key: t.transpose(0, 1) for key, t in stats.items()}  # S one-slot particles
+    slot = torch.arange(S).repeat(40)
+    drawn, sampled = torch.Generator().manual_seed(8), torch.Generator().manual_seed(8)
+    got = c.sample_log_predictive(unique, slot, drawn)
+    x = c.sample(stats, slot[:, None], sampled)  # [N, 1, *event]
+    assert torch.equal(drawn.get_state(), sampled.get_state())
+    assert got.shape == (slot.shape[0], S)
+    torch.testing.assert_close(got, c.log_predictive(unique, x)[..., 0], rtol=1e-12, atol=1e-12)

@@ -22,6 +22,7 @@ from test_components import (  # noqa: E402, F401 - the generic tests, run on th
     Case,
     test_predictive_normalises,
     test_predictive_of_empty_slots_is_the_prior_predictive,
+    test_sample_log_predictive_scores_the_draws_of_sample,
     test_samples_follow_the_predictive,
     test_shapes,
     test_state_dict_round_trip,

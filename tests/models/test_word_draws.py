@@ -79,3 +79,50 @@ def test_many_bags_score_the_plug_in_product_with_a_per_slot_normaliser():
     torch.testing.assert_close(got, want, rtol=1e-13, atol=1e-12)
     total = counts.sum(-1) + 6 * 0.1
     assert torch.equal(words._log_normaliser(counts.sum(-1)), torch.xlogy(1.0, total))
+
+
+@pytest.mark.parametrize("length", [1, 5, "observed"])
+def test_the_words_drawn_and_scored_are_those_of_sample(length):
+    """``sample_log_predictive`` (the planners' draws, scored from the words drawn without
+    their ``[N, G]`` counts) draws the words that ``sample`` draws from the same generator,
+    consumes it alike, and scores each bag as ``Σ_g S_g log W_ug`` against every slot ``u``
+    (``W`` from ``posterior_mean``); ``"observed"`` lengths include empty bags."""
+    words = bag(COUNTS, length)
+    words.lengths = [0, 3, 7]
+    generator = torch.Generator().manual_seed(4)
+    unique = {"counts": torch.rand(9, 1, 6, generator=generator, dtype=F64) * 20}  # [U, 1, G]
+    slot = torch.randint(0, 9, (5000,), generator=generator)
+    drawn, sampled = torch.Generator().manual_seed(5), torch.Generator().manual_seed(5)
+    got = words.sample_log_predictive(unique, slot, drawn)  # [N, U]
+    x = words.sample({"counts": unique["counts"].transpose(0, 1)}, slot[:, None], sampled)
+    assert torch.equal(drawn.get_state(), sampled.get_state())
+    W = words.posterior_mean(unique)["W"][:, 0]  # [U, G]
+    want = torch.xlogy(x, W).sum(-1)  # x [N, 1, G] against every slot: [N, U]
+    torch.testing.assert_close(got, want, rtol=1e-13, atol=1e-12)
+    if length == "observed":
+        assert (x.sum(-1) == 0).any() and (got[x[:, 0].sum(-1) == 0] == 0).all()
+
+
+def test_the_words_are_scored_in_blocks_like_all_at_once(monkeypatch):
+    """More bags than one block of the sum of rows (``BLOCK``): the same values as one block."""
+    words = bag(COUNTS, 4)
+    unique = {"counts": COUNTS.reshape(4, 1, 6)}
+    slot = torch.arange(4).repeat(300)
+    whole = words.sample_log_predictive(unique, slot, torch.Generator().manual_seed(6))
+    monkeypatch.setattr("spcoae_torch.models.bag_of_words.BLOCK", 7)
+    blocks = words.sample_log_predictive(unique, slot, torch.Generator().manual_seed(6))
+    assert torch.equal(whole, blocks)
+
+
+def test_the_polya_predictive_draws_and_scores_through_sample():
+    """The Pólya urn's draws are sequential: its ``sample_log_predictive`` is the default,
+    ``sample`` then ``log_predictive``, to the bit."""
+    words = BagOfWords(beta=0.1, pseudo_length=3, predictive="polya")
+    words.encode([f"w{g}" for g in range(6)], device=torch.device("cpu"), dtype=F64)
+    unique = {"counts": COUNTS.reshape(4, 1, 6)}
+    slot = torch.arange(4).repeat(50)
+    got = words.sample_log_predictive(unique, slot, torch.Generator().manual_seed(7))
+    x = words.sample(
+        {"counts": COUNTS.reshape(1, 4, 6)}, slot[:, None], torch.Generator().manual_seed(7)
+    )
+    assert torch.equal(got, words.log_predictive(unique, x)[..., 0])

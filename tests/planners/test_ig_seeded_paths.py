@@ -17,6 +17,8 @@ paths themselves:
 
 from __future__ import annotations
 
+from functools import partial
+
 import pytest
 import torch
 from planner_reference import (
@@ -27,6 +29,7 @@ from planner_reference import (
     tiny_model,
 )
 
+from spcoae_torch.models.base import Component
 from spcoae_torch.planners.base import validate
 from spcoae_torch.planners.information_gain import FORMS, IGProblem, InformationGain
 
@@ -70,6 +73,27 @@ def test_auto_is_the_component_sampler_without_a_support(state, form):
         auto = utilities(model, particles, InformationGain(form, 4, sampler="auto"))
         component = utilities(model, particles, InformationGain(form, 4, sampler="component"))
     assert torch.equal(auto, component)
+
+
+@pytest.mark.parametrize("length", [1, 3, "observed"])
+@pytest.mark.parametrize("form", FORMS)
+def test_the_words_scored_from_their_draws_give_the_default_path_s_values(
+    state, form, length, monkeypatch
+):
+    """:class:`ComponentSampler` through the bag of words' own ``sample_log_predictive`` (the
+    words drawn, no ``[N, G]`` counts) gives the values of the default path (``sample`` then
+    ``log_predictive``) from the same seed, to rounding: the same words are drawn."""
+    model, particles = state
+    words = model.component("words")
+    monkeypatch.setattr(words, "pseudo_length", length)
+    planner = InformationGain(form, 4, sampler="component")
+    own = utilities(model, particles, planner)
+    monkeypatch.setattr(
+        words, "sample_log_predictive", partial(Component.sample_log_predictive, words)
+    )
+    default = utilities(model, particles, planner)
+    torch.testing.assert_close(own, default, rtol=1e-12, atol=1e-12)
+    assert not torch.equal(own, utilities(model, particles, planner, seed=4))
 
 
 @pytest.mark.parametrize("given", [None, SAID], ids=["position-given", "words-given"])
