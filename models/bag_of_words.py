@@ -24,6 +24,7 @@ import torch
 from torch import Tensor
 
 from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot
+from spcoae_torch.rng import stacked_inverse_cdf
 
 Predictive = Literal["paper", "polya"]
 
@@ -319,21 +320,19 @@ def _draw_from_rows(weights: Tensor, rows: Tensor, num: int, generator: torch.Ge
     The inverse CDF of every row used, normalised to end at 1 and shifted by the row's rank
     ``q`` among the rows used, is one non-decreasing sequence (row ``q`` spans ``(q, q + 1]``),
     so one ``searchsorted`` of ``q + u`` (``u`` uniform in [0, 1)) draws every word: the law of
-    ``torch.multinomial`` with replacement, up to rounding at the bin edges. The search runs in
+    ``torch.multinomial`` with replacement, up to rounding at the bin edges
+    (:func:`~spcoae_torch.rng.stacked_inverse_cdf` finds that search's indices, most of them
+    from a guide table). The search runs in
     float64 whatever the weights' dtype (``q + F`` is rounded on a grid of ``(q + 1) · 2⁻⁵²``;
     in float32 that grid, ``(q + 1) · 2⁻²³``, would be coarser than the bins of 10⁴ rows).
     """
     used, rank = torch.unique(rows, return_inverse=True)
     cdf = weights[used].to(torch.float64).cumsum(-1)
     cdf = cdf / cdf[:, -1:]
-    G = cdf.shape[-1]
-    shift = rank.unsqueeze(-1).to(cdf.dtype)  # [N, 1]
-    start = torch.arange(used.shape[0], device=cdf.device, dtype=cdf.dtype).unsqueeze(-1)
     uniforms = torch.rand(
         rows.shape[0], num, generator=generator, device=cdf.device, dtype=cdf.dtype
     )
-    index = torch.searchsorted((cdf + start).reshape(-1), shift + uniforms, right=True)
-    return (index - rank.unsqueeze(-1) * G).clamp_(0, G - 1)
+    return stacked_inverse_cdf(cdf, rank, uniforms)
 
 
 #: Bags per block of :func:`_sum_of_rows` (its ``[block, U]`` partial sums stay in the cache).

@@ -68,6 +68,47 @@ def inverse_cdf(cdf: Tensor, uniforms: Tensor) -> Tensor:
     return index.clamp_(max=cdf.shape[-1] - 1)
 
 
+#: The most entries of :func:`stacked_inverse_cdf`'s guide table (8 MiB of int64).
+GUIDE_ENTRIES = 2**20
+
+
+def stacked_inverse_cdf(cdf: Tensor, rank: Tensor, uniforms: Tensor) -> Tensor:
+    """The category of uniform ``uniforms[n, j]`` in row ``rank[n]`` of ``cdf [Q, G]``
+    (float64, each row non-decreasing from ``>= 0`` to exactly 1): ``[N, num]`` long, the
+    indices of the one search over the rows stacked and shifted by their rank,
+
+        searchsorted(flatten(cdf + q), rank + u, right=True) − rank G, clamped to [0, G − 1],
+
+    to the bit (the search the bag of words' draws are defined by), found mostly without a
+    search. The search counts the values ``c = (cdf + q) − q`` of its row (exact differences,
+    Sterbenz's lemma: every value of row ``q`` lies in ``[q, q + 1]``) that are ``<= (rank +
+    u) − rank``. A guide table over ``B`` equal buckets of ``[0, 1]`` (``B`` a power of two, so
+    ``c B`` is exact and ``c <= j / B`` iff ``ceil(c B) <= j``) holds that count for every
+    bucket that no ``c`` falls inside: a uniform of bucket ``j`` has ``(rank + u) − rank`` in
+    ``[j / B, (j + 1) / B]``, as rounding is monotone and ``rank + j / B`` is a float. Only the
+    uniforms of the other buckets (a few percent at ``B >= 16 G``) are searched."""
+    Q, G = cdf.shape
+    start = torch.arange(Q, device=cdf.device, dtype=cdf.dtype).unsqueeze(-1)
+    stacked = cdf + start  # row q spans [q, q + 1]
+    values = rank.unsqueeze(-1).to(cdf.dtype) + uniforms  # [N, num]
+    buckets = min(
+        2 ** math.ceil(math.log2(16 * G)), 2 ** int(math.log2(max(1, GUIDE_ENTRIES // Q)))
+    )
+    if buckets < G:  # too many rows for a useful table: search every uniform
+        index = torch.searchsorted(stacked.reshape(-1), values, right=True)
+        return (index - rank.unsqueeze(-1) * G).clamp_(0, G - 1)
+    first = ((stacked - start) * buckets).ceil_().long()  # c <= j / B iff first <= j: [Q, G]
+    below = torch.zeros(Q, buckets + 1, dtype=torch.long, device=cdf.device)
+    below = below.scatter_add_(1, first, torch.ones_like(first)).cumsum_(1)  # #{c <= j / B}
+    guide = torch.where(below[:, :-1] == below[:, 1:], below[:, :-1], -1)  # -1: search [Q, B]
+    bucket = (uniforms * buckets).long().clamp_(max=buckets - 1)
+    index = guide.reshape(-1).take(rank.unsqueeze(-1) * buckets + bucket)  # [N, num]
+    where = (index < 0).nonzero(as_tuple=True)
+    found = torch.searchsorted(stacked.reshape(-1), values[where], right=True)
+    index[where] = found - rank[where[0]] * G
+    return index.clamp_(0, G - 1)
+
+
 def bin_edges(cdf: Tensor, m: Tensor, *, below_first: float) -> tuple[Tensor, Tensor]:
     """``(F[m−1], F[m])`` of categories ``m [*B, k]`` (long) under ``cdf [*B, M]``, with
     ``below_first`` as ``F[−1]`` (the lower edge of category 0)."""
