@@ -125,10 +125,6 @@ class GaussianPosition(Component):
         scale = V * ((kappa + 1) / (kappa * df))[..., None, None]
         return df, m, cholesky(scale)
 
-    def predictive(self, stats: Stats) -> dist.MultivariateStudentT:
-        """The Student-t posterior predictive of every slot, batch shape ``[.., R, S]``."""
-        return dist.MultivariateStudentT(*self.student_t(stats), validate_args=False)
-
     def log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
         """``log St(x | m_k, scale_k, df_k)`` of ``x [*B, R|1, D]`` in every slot: ``[*B, R, K]``.
 
@@ -155,7 +151,7 @@ class GaussianPosition(Component):
             - torch.lgamma(0.5 * (df + D))
         )
         distance = mahalanobis(tril, loc, x.unsqueeze(-2), self._prior_terms(loc)[0])
-        return -0.5 * (df + D) * torch.log1p(distance / df) - log_norm
+        return distance.div_(df).log1p_().mul_(-0.5 * (df + D)).sub_(log_norm)  # in place
 
     def _planar_log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
         """:meth:`log_predictive` for ``D = 2`` with no Cholesky factor and no ``lgamma``.
@@ -228,17 +224,15 @@ class GaussianPosition(Component):
         return {"mu": m, "Sigma": V / denominator[..., None, None]}
 
     def sample(self, stats: Stats, slot: Tensor, generator: torch.Generator) -> Tensor:
-        predictive = self.predictive(stats)  # batch [R, K]
-        index = slot.unsqueeze(-1)  # [*B, R, 1]
+        """Pseudo-observations ``[*B, R, D]`` from the Student-t of slot ``slot [*B, R]`` (Pyro's
+        ``MultivariateStudentT.sample`` of the gathered parameters, under :func:`seeded_from`)."""
+        df, loc, tril = self.student_t(stats)  # [R, K], [R, K, D], [R, K, D, D]
         R, K = stats["n"].shape[-2:]
-        batch = slot.shape[:-1]
-        df = predictive.df.expand(*batch, R, K).gather(-1, index).squeeze(-1)
-        loc = predictive.loc.expand(*batch, R, K, self.dim)
-        loc = loc.gather(-2, index.unsqueeze(-1).expand(*batch, R, 1, self.dim)).squeeze(-2)
-        tril = predictive.scale_tril.expand(*batch, R, K, self.dim, self.dim)
-        tril = tril.gather(
-            -3, index[..., None, None].expand(*batch, R, 1, self.dim, self.dim)
-        ).squeeze(-3)
+        rows = (slot + torch.arange(R, device=slot.device) * K).reshape(-1)  # [*B R]: (r, k)
+        shape = (*slot.shape, self.dim)
+        df = df.reshape(R * K).index_select(0, rows).reshape(slot.shape)
+        loc = loc.reshape(R * K, self.dim).index_select(0, rows).reshape(shape)
+        tril = tril.reshape(R * K, -1).index_select(0, rows).reshape(*shape, self.dim)
         with seeded_from(generator):
             return dist.MultivariateStudentT(df, loc, tril, validate_args=False).sample()
 
@@ -329,7 +323,15 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
             ]
         )  # [D (D + 1) / 2 + D + 1, prod(S)]
         flat = flat - centre
-        features = torch.cat([flat[:, i] * flat[:, j], flat, torch.ones_like(flat[:, :1])], 1)
+        features = flat.new_empty(flat.shape[0], weights.shape[0])  # filled column by column
+        pairs = i.shape[0]
+        torch.mul(
+            flat.gather(1, i.expand(flat.shape[0], -1)),
+            flat.gather(1, j.expand(flat.shape[0], -1)),
+            out=features[:, :pairs],
+        )
+        features[:, pairs:-1] = flat
+        features[:, -1] = 1.0
         return (features @ weights).clamp_(min=0.0).reshape(*batch, *S)
     diff = x - loc
     slots = diff.shape[diff.dim() - 1 - (tril.dim() - 2) : -1]  # S'

@@ -202,7 +202,7 @@ class SentenceEmbedding(GaussianPosition):
     # -- statistics ---------------------------------------------------------------------------
     def log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
         """``heard · log St(z | slot)``: ``x [*B, R|1, D + 1]`` -> ``[*B, R, S]``."""
-        return super().log_predictive(stats, x[..., :-1]) * x[..., -1:]
+        return super().log_predictive(stats, x[..., :-1]).mul_(x[..., -1:])
 
     def update(self, stats: Stats, x: Tensor, slot: Tensor) -> Stats:
         """Add ``z`` to slot ``slot [*B, R]`` of each particle where it was heard."""

@@ -389,8 +389,8 @@ class PseudoObservationTables:
         for c in self.sampled:
             t = per_component[c.name]
             index = self.unit_slot[c.name]
-            if index is not None:
-                t = t[:, index]
+            if index is not None:  # (a gather of the expanded index: 3x advanced indexing)
+                t = t.gather(1, index.expand(t.shape[0], -1))
             total = t if total is None else total + t
         if total is None:
             return torch.zeros(size, self.U, device=self.device, dtype=self.dtype)

@@ -31,11 +31,19 @@ from torch import Tensor
 
 @contextlib.contextmanager
 def seeded_from(generator: torch.Generator) -> Iterator[None]:
-    """Run a block with torch's global RNG seeded from ``generator`` (restored after)."""
+    """Run a block with torch's global RNG seeded from ``generator`` (restored after).
+
+    The seed goes to the generators that the fork restores, the CPU's and, for a CUDA
+    ``generator``, its device's: the streams of ``torch.manual_seed`` there, without its
+    seeding of every other device (about 1.8 ms a call here, and a change to CUDA's global
+    RNG that the fork would not undo)."""
     seed = int(torch.randint(0, 2**62, (1,), generator=generator, device=generator.device))
-    devices = [generator.device] if generator.device.type == "cuda" else []
-    with torch.random.fork_rng(devices=devices):
-        torch.manual_seed(seed)
+    cuda = generator.device.type == "cuda"
+    index = generator.device.index if generator.device.index is not None else 0
+    with torch.random.fork_rng(devices=[index] if cuda else []):
+        torch.default_generator.manual_seed(seed)
+        if cuda:
+            torch.cuda.default_generators[index].manual_seed(seed)
         yield
 
 

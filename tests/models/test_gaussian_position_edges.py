@@ -5,10 +5,12 @@ mean does not exist, the planar Cholesky."""
 from __future__ import annotations
 
 import numpy as np
+import pyro.distributions as dist
 import pytest
 import torch
 
 from spcoae_torch.models.gaussian_position import GaussianPosition, cholesky
+from spcoae_torch.rng import seeded_from
 
 CPU = torch.device("cpu")
 
@@ -110,3 +112,26 @@ def test_planar_cholesky_is_lapack_s(shape):
     three = torch.eye(3, dtype=torch.float64).expand(*shape, 3, 3) * 2.0
     torch.testing.assert_close(cholesky(three), torch.linalg.cholesky(three))
     np.testing.assert_allclose(cholesky(spd).triu(1).numpy(), 0.0)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_sample_is_pyro_s_student_t_of_each_element_s_slot(dim):
+    """``sample`` gathers the Student-t of slot ``slot[b, r]`` of particle ``r`` for every
+    element and draws them as one Pyro ``MultivariateStudentT`` under ``seeded_from``: the
+    same draws as that distribution built from each element's own slot parameters."""
+    c = GaussianPosition(m0=[0.0] * dim, V0=np.eye(dim).tolist(), kappa0=0.5, nu0=dim + 2.0)
+    g = torch.Generator().manual_seed(0)
+    R, K = 3, 4
+    stats = c.init_stats(R, K, device=CPU, dtype=torch.float64)
+    for _ in range(12):
+        x = torch.randn(1, dim, generator=g, dtype=torch.float64) * 3
+        stats = c.update(stats, x, torch.randint(K, (R,), generator=g))
+    slot = torch.randint(K, (5, R), generator=g)
+    got = c.sample(stats, slot, torch.Generator().manual_seed(1))
+    df, loc, tril = c.student_t(stats)
+    r = torch.arange(R).expand(5, R)
+    expected_draws = dist.MultivariateStudentT(df[r, slot], loc[r, slot], tril[r, slot])
+    with seeded_from(torch.Generator().manual_seed(1)):
+        expected = expected_draws.sample()
+    assert got.shape == (5, R, dim)
+    assert torch.equal(got, expected)
