@@ -88,32 +88,34 @@ def stacked_inverse_cdf(cdf: Tensor, rank: Tensor, uniforms: Tensor) -> Tensor:
         searchsorted(flatten(cdf + q), rank + u, right=True) − rank G, clamped to [0, G − 1],
 
     to the bit (the search the bag of words' draws are defined by), found mostly without a
-    search. The search counts the values ``c = (cdf + q) − q`` of its row (exact differences,
-    Sterbenz's lemma: every value of row ``q`` lies in ``[q, q + 1]``) that are ``<= (rank +
-    u) − rank``. A guide table over ``B`` equal buckets of ``[0, 1]`` (``B`` a power of two, so
-    ``c B`` is exact and ``c <= j / B`` iff ``ceil(c B) <= j``) holds that count for every
-    bucket that no ``c`` falls inside: a uniform of bucket ``j`` has ``(rank + u) − rank`` in
-    ``[j / B, (j + 1) / B]``, as rounding is monotone and ``rank + j / B`` is a float. Only the
-    uniforms of the other buckets (a few percent at ``B >= 16 G``) are searched."""
+    search (``uniforms`` in ``[0, 1)``). The search counts the values ``c = (cdf + q) − q``
+    of its row (exact differences, Sterbenz's lemma: every value of row ``q`` lies in ``[q, q
+    + 1]``) that are ``<= (rank + u) − rank``. A guide table over ``B`` equal buckets of ``[0,
+    1]`` (``B`` a power of two, so ``c B`` and ``u B`` are exact and ``c <= j / B`` iff
+    ``ceil(c B) <= j``) holds that count for every bucket that no ``c`` falls inside: a
+    uniform of bucket ``j = floor(u B)`` has ``(rank + u) − rank`` in ``[j / B, (j + 1) /
+    B]``, as rounding is monotone and ``rank + j / B`` is a float. Only the uniforms of the
+    other buckets (a few percent at ``B >= 16 G``) are searched."""
     Q, G = cdf.shape
     start = torch.arange(Q, device=cdf.device, dtype=cdf.dtype).unsqueeze(-1)
     stacked = cdf + start  # row q spans [q, q + 1]
-    values = rank.unsqueeze(-1).to(cdf.dtype) + uniforms  # [N, num]
     buckets = min(
         2 ** math.ceil(math.log2(16 * G)), 2 ** int(math.log2(max(1, GUIDE_ENTRIES // Q)))
     )
     if buckets < G:  # too many rows for a useful table: search every uniform
+        values = rank.unsqueeze(-1).to(cdf.dtype) + uniforms
         index = torch.searchsorted(stacked.reshape(-1), values, right=True)
         return (index - rank.unsqueeze(-1) * G).clamp_(0, G - 1)
     first = ((stacked - start) * buckets).ceil_().long()  # c <= j / B iff first <= j: [Q, G]
     below = torch.zeros(Q, buckets + 1, dtype=torch.long, device=cdf.device)
     below = below.scatter_add_(1, first, torch.ones_like(first)).cumsum_(1)  # #{c <= j / B}
     guide = torch.where(below[:, :-1] == below[:, 1:], below[:, :-1], -1)  # -1: search [Q, B]
-    bucket = (uniforms * buckets).long().clamp_(max=buckets - 1)
-    index = guide.reshape(-1).take(rank.unsqueeze(-1) * buckets + bucket)  # [N, num]
+    key = (uniforms * buckets).long().add_((rank * buckets).unsqueeze(-1))  # (q, bucket)
+    index = guide.reshape(-1).index_select(0, key.reshape(-1)).reshape(key.shape)  # [N, num]
     where = (index < 0).nonzero(as_tuple=True)
-    found = torch.searchsorted(stacked.reshape(-1), values[where], right=True)
-    index[where] = found - rank[where[0]] * G
+    values = rank[where[0]].to(cdf.dtype) + uniforms[where]  # rank + u, searched
+    found = torch.searchsorted(stacked.reshape(-1), values, right=True) - rank[where[0]] * G
+    index[where] = found
     return index.clamp_(0, G - 1)
 
 
