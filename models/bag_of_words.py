@@ -341,16 +341,19 @@ BLOCK = 4096
 
 def _sum_of_rows(table: Tensor, index: Tensor) -> Tensor:
     """``out[n] = Σ_k table[index[n, k]]``, with ``index`` ``== G`` adding nothing: ``table [G,
-    U]``, ``index [N, W]`` long in ``[0, G]`` -> ``[N, U]``. One ``index_select`` and add per
-    ``k`` into a block of ``BLOCK`` rows (no ``[N, W, U]`` intermediate)."""
+    U]``, ``index [N, W]`` long in ``[0, G]`` -> ``[N, U]``. One ``index_select`` (into one
+    reused buffer) and add per ``k`` into a block of ``BLOCK`` rows (no ``[N, W, U]``
+    intermediate)."""
     G, U = table.shape
     N, W = index.shape
     padded = torch.cat([table, table.new_zeros(1, U)]).contiguous()  # row G adds 0
     out = table.new_zeros(N, U)
     columns = index.T.contiguous()  # [W, N]
+    scratch = table.new_empty(min(N, BLOCK), U)  # each word's rows, reused
     for n0 in range(0, N if W else 0, BLOCK):
         block = out[n0 : n0 + BLOCK]
+        rows = scratch[: block.shape[0]]
         torch.index_select(padded, 0, columns[0, n0 : n0 + BLOCK], out=block)
         for k in range(1, W):
-            block += padded.index_select(0, columns[k, n0 : n0 + BLOCK])
+            block += torch.index_select(padded, 0, columns[k, n0 : n0 + BLOCK], out=rows)
     return out
