@@ -326,7 +326,9 @@ def _draw_from_rows(weights: Tensor, rows: Tensor, num: int, generator: torch.Ge
     float64 whatever the weights' dtype (``q + F`` is rounded on a grid of ``(q + 1) · 2⁻⁵²``;
     in float32 that grid, ``(q + 1) · 2⁻²³``, would be coarser than the bins of 10⁴ rows).
     """
-    used, rank = torch.unique(rows, return_inverse=True)
+    present = torch.bincount(rows, minlength=weights.shape[0]) > 0  # torch.unique, no sort
+    used = present.nonzero().squeeze(-1)
+    rank = (present.cumsum(0) - 1).index_select(0, rows)  # the place of each row among used
     cdf = weights[used].to(torch.float64).cumsum(-1)
     cdf = cdf / cdf[:, -1:]
     uniforms = torch.rand(
