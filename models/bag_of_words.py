@@ -283,8 +283,9 @@ class BagOfWords(Component):
         counts = self._pad(unique["counts"])[:, 0]  # [U, G]
         if self.predictive != "paper" or counts.shape[-1] == 0:
             return super().sample_log_predictive(unique, slot, generator)
-        words, spoken = self._draw_words(counts + self.beta, slot, generator)
-        log_w = torch.log(counts + self.beta) - self._log_normaliser(counts.sum(-1)).unsqueeze(-1)
+        a = counts + self.beta  # [U, G]
+        words, spoken = self._draw_words(a, slot, generator)
+        log_w = a.log() - self._log_normaliser(counts.sum(-1)).unsqueeze(-1)
         return _sum_of_rows(log_w.T, torch.where(spoken, words, counts.shape[-1]))
 
     def entropy(self, stats: Stats) -> Tensor:

@@ -58,7 +58,7 @@ draws ``n_d J`` pseudo-observations, Algorithm 2's law: the support sampler as t
 those draws over the support (``V − 1`` binomials per candidate and distinct particle), the
 component sampler ``J`` per original particle.
 
-Cost (sample mode, through ``Component.sample``): ``A R J`` pseudo-observations, each drawn and
+Cost (sample mode, the component sampler): ``A R J`` pseudo-observations, each drawn and
 evaluated against the ``U`` distinct slot tables of the sampled modalities (``U <= R M``, ``M
 = L`` for words, see :mod:`spcoae_torch.planners.tables`; ``Component.sample_log_predictive``):
 ``O(A R J (E U + M))`` with ``E`` the elements of one pseudo-observation that its score reads

@@ -16,7 +16,8 @@ fell inside its category, so that one uniform draws a pair from a product of cat
 in two stages (the filter's concept, then its position distribution).
 :func:`multinomial_counts` draws only how many of ``n`` independent categorical draws fall in
 each category (a chain of binomials), for an estimator that depends on the draws only
-through those counts.
+through those counts. :func:`stacked_inverse_cdf` is the bag of words' search over many rows'
+CDFs at once (its own definition, kept to the bit), most of it read from a guide table.
 """
 
 from __future__ import annotations
@@ -39,7 +40,9 @@ def seeded_from(generator: torch.Generator) -> Iterator[None]:
     RNG that the fork would not undo)."""
     seed = int(torch.randint(0, 2**62, (1,), generator=generator, device=generator.device))
     cuda = generator.device.type == "cuda"
-    index = generator.device.index if generator.device.index is not None else 0
+    index = generator.device.index
+    if cuda and index is None:  # a generator of "cuda": the current device, as the fork's
+        index = torch.cuda.current_device()
     with torch.random.fork_rng(devices=[index] if cuda else []):
         torch.default_generator.manual_seed(seed)
         if cuda:
@@ -76,41 +79,61 @@ def inverse_cdf(cdf: Tensor, uniforms: Tensor) -> Tensor:
     return index.clamp_(max=cdf.shape[-1] - 1)
 
 
-#: The most entries of :func:`stacked_inverse_cdf`'s guide table (8 MiB of int64).
+#: The most buckets of :func:`stacked_inverse_cdf`'s guide table over all its rows (``Q B``:
+#: 8 MiB of int64 for the table, about three times that at its peak with the counts it is built
+#: from). It also keeps ``rank + j / B`` a float for every rank (``Q B <= 2⁵³``).
 GUIDE_ENTRIES = 2**20
 
 
+def guide_buckets(rows: int, categories: int, draws: int) -> int | None:
+    """The buckets ``B`` of :func:`stacked_inverse_cdf`'s guide table for ``draws`` uniforms in
+    ``rows`` rows of ``categories``: the power of two at or above ``16 G``, at most
+    :data:`GUIDE_ENTRIES` over all rows; ``None`` (search every uniform) when that leaves
+    fewer buckets than categories or more buckets than uniforms (the table would cost more
+    than the searches it saves)."""
+    most = 2 ** int(math.log2(max(1, GUIDE_ENTRIES // max(1, rows))))
+    buckets = min(2 ** math.ceil(math.log2(16 * max(1, categories))), most)
+    return None if buckets < categories or draws < rows * buckets else buckets
+
+
 def stacked_inverse_cdf(cdf: Tensor, rank: Tensor, uniforms: Tensor) -> Tensor:
-    """The category of uniform ``uniforms[n, j]`` in row ``rank[n]`` of ``cdf [Q, G]``
-    (float64, each row non-decreasing from ``>= 0`` to exactly 1): ``[N, num]`` long, the
-    indices of the one search over the rows stacked and shifted by their rank,
+    """The category of uniform ``uniforms[n, j]`` (in ``[0, 1)``) in row ``rank[n]`` of
+    ``cdf [Q, G]`` (float64, each row non-decreasing from ``>= 0`` to exactly 1): ``[N, num]``
+    long, the indices of the one search over the rows stacked and shifted by their rank,
 
         searchsorted(flatten(cdf + q), rank + u, right=True) − rank G, clamped to [0, G − 1],
 
     to the bit (the search the bag of words' draws are defined by), found mostly without a
-    search (``uniforms`` in ``[0, 1)``). The search counts the values ``c = (cdf + q) − q``
-    of its row (exact differences, Sterbenz's lemma: every value of row ``q`` lies in ``[q, q
-    + 1]``) that are ``<= (rank + u) − rank``. A guide table over ``B`` equal buckets of ``[0,
-    1]`` (``B`` a power of two, so ``c B`` and ``u B`` are exact and ``c <= j / B`` iff
-    ``ceil(c B) <= j``) holds that count for every bucket that no ``c`` falls inside: a
-    uniform of bucket ``j = floor(u B)`` has ``(rank + u) − rank`` in ``[j / B, (j + 1) /
-    B]``, as rounding is monotone and ``rank + j / B`` is a float. Only the uniforms of the
-    other buckets (a few percent at ``B >= 16 G``) are searched."""
+    search.
+
+    Within row ``q`` the search counts the values ``c = (cdf + q) − q`` (exact differences,
+    Sterbenz's lemma: every value of row ``q`` lies in ``[q, q + 1]``) that are ``<= (rank +
+    u) − rank``; the rows before count ``G`` each, and those after only when ``rank + u``
+    rounds up to ``rank + 1``, where every ``c`` of the row counts and the clamp gives ``G −
+    1``. A guide table over ``B`` equal buckets of ``[0, 1]`` (``B`` a power of two, so ``c B``
+    and ``u B`` are exact and ``c <= j / B`` iff ``ceil(c B) <= j``) holds the count for
+    every bucket ``j`` with no ``c`` in ``(j / B, (j + 1) / B]``: a uniform of bucket ``j =
+    floor(u B)`` has ``(rank + u) − rank`` in ``[j / B, (j + 1) / B]``, as rounding is
+    monotone and ``rank + j / B`` is a float (:data:`GUIDE_ENTRIES`). The last bucket holds
+    ``c = 1`` and is always searched, so the rounding up to the next row is. Only the uniforms
+    of the buckets that hold a ``c`` (a few percent at ``B >= 16 G``) are searched. The table
+    costs about ``Q B`` operations: with fewer uniforms than that, or fewer buckets than
+    categories (many rows), every uniform is searched instead."""
     Q, G = cdf.shape
     start = torch.arange(Q, device=cdf.device, dtype=cdf.dtype).unsqueeze(-1)
     stacked = cdf + start  # row q spans [q, q + 1]
-    buckets = min(
-        2 ** math.ceil(math.log2(16 * G)), 2 ** int(math.log2(max(1, GUIDE_ENTRIES // Q)))
-    )
-    if buckets < G:  # too many rows for a useful table: search every uniform
+    buckets = guide_buckets(Q, G, uniforms.numel())
+    if buckets is None:  # the plain search
         values = rank.unsqueeze(-1).to(cdf.dtype) + uniforms
         index = torch.searchsorted(stacked.reshape(-1), values, right=True)
         return (index - rank.unsqueeze(-1) * G).clamp_(0, G - 1)
-    first = ((stacked - start) * buckets).ceil_().long()  # c <= j / B iff first <= j: [Q, G]
+    first = ((stacked - start) * buckets).ceil_().long().clamp_(max=buckets)  # c <= j / B iff
+    # first <= j: [Q, G] (the clamp only guards a row that ends above 1)
     below = torch.zeros(Q, buckets + 1, dtype=torch.long, device=cdf.device)
     below = below.scatter_add_(1, first, torch.ones_like(first)).cumsum_(1)  # #{c <= j / B}
     guide = torch.where(below[:, :-1] == below[:, 1:], below[:, :-1], -1)  # -1: search [Q, B]
-    key = (uniforms * buckets).long().add_((rank * buckets).unsqueeze(-1))  # (q, bucket)
+    bucket = (uniforms * buckets).long().clamp_(max=buckets - 1)  # u = 1: the last, searched
+    key = bucket.add_((rank * buckets).unsqueeze(-1))  # (q, bucket)
     index = guide.reshape(-1).index_select(0, key.reshape(-1)).reshape(key.shape)  # [N, num]
     where = (index < 0).nonzero(as_tuple=True)
     values = rank[where[0]].to(cdf.dtype) + uniforms[where]  # rank + u, searched

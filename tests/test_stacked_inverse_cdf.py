@@ -10,7 +10,7 @@ import pytest
 import torch
 
 import spcoae_torch.rng as rng
-from spcoae_torch.rng import stacked_inverse_cdf
+from spcoae_torch.rng import guide_buckets, stacked_inverse_cdf
 
 
 def stacked_search(cdf: torch.Tensor, rank: torch.Tensor, uniforms: torch.Tensor) -> torch.Tensor:
@@ -51,13 +51,17 @@ def test_the_indices_of_the_stacked_search(Q, G, seed):
     g = torch.Generator().manual_seed(seed)
     cdf = cdfs(Q, G, g)
     rank = torch.randint(0, Q, (4000,), generator=g)
-    u = uniforms(4000, 5, cdf, g)
+    buckets = guide_buckets(Q, G, 2**40)  # the table's size, given uniforms enough
+    num = max(5, -(-Q * buckets // 4000))  # that many
+    assert guide_buckets(Q, G, 4000 * num) == buckets  # every case here builds one
+    u = uniforms(4000, num, cdf, g)
     assert torch.equal(stacked_inverse_cdf(cdf, rank, u), stacked_search(cdf, rank, u))
 
 
 def test_without_a_guide_table_every_uniform_is_searched(monkeypatch):
     """A table of too many entries is not built (fewer buckets than categories)."""
     monkeypatch.setattr(rng, "GUIDE_ENTRIES", 8)
+    assert guide_buckets(20, 30, 1500) is None
     g = torch.Generator().manual_seed(9)
     cdf = cdfs(20, 30, g)
     rank = torch.randint(0, 20, (500,), generator=g)
@@ -76,6 +80,22 @@ def test_values_that_round_onto_a_bucket_edge_at_a_high_rank():
     cdf[-1, 0] += delta
     rank = torch.tensor([Q - 1, Q - 1, 0])
     u = torch.tensor([[0.25 - delta], [0.25 - 2**-41], [0.25 - delta]], dtype=torch.float64)
+    u = u.repeat(1, Q * 64 // 3 + 1)  # enough uniforms for the table (B = 64)
+    assert guide_buckets(Q, 4, u.numel()) == 64
     expected = stacked_search(cdf, rank, u)
-    assert expected.squeeze(-1).tolist() == [1, 0, 0]
+    assert expected[:, 0].tolist() == [1, 0, 0]
     assert torch.equal(stacked_inverse_cdf(cdf, rank, u), expected)
+
+
+def test_a_uniform_of_one_and_few_uniforms_are_the_search_s_too():
+    """``u = 1`` (outside ``[0, 1)``, in the last bucket, which is always searched), and fewer
+    uniforms than the table's buckets (the plain search, no table built)."""
+    g = torch.Generator().manual_seed(10)
+    cdf = cdfs(6, 9, g)
+    rank = torch.randint(0, 6, (3000,), generator=g)
+    u = torch.where(torch.rand(3000, 2, generator=g) < 0.3, 1.0, uniforms(3000, 2, cdf, g))
+    assert guide_buckets(6, 9, u.numel()) is not None
+    assert torch.equal(stacked_inverse_cdf(cdf, rank, u), stacked_search(cdf, rank, u))
+    few = rank[:5], u[:5]
+    assert guide_buckets(6, 9, few[1].numel()) is None
+    assert torch.equal(stacked_inverse_cdf(cdf, *few), stacked_search(cdf, *few))
