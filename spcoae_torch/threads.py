@@ -59,13 +59,16 @@ def busy_elsewhere() -> int:
     """Runnable tasks of other processes, now: ``/proc/loadavg``'s ``running/total`` less this
     process's own runnable threads (the reading thread, and torch's OpenMP workers, which spin
     for a while after each parallel region and would otherwise count as another process's
-    load); where ``/proc`` is missing, the rounded 1-minute load average."""
+    load); where ``/proc`` is missing, the rounded 1-minute load average. The own threads are
+    read just before and just after the load, and the fewer of the two taken: a worker that
+    wakes between the two reads is not taken from another process's count."""
+    own = own_running()
     try:
         with open("/proc/loadavg", encoding="ascii") as handle:
             running = int(handle.read().split()[3].split("/")[0])
     except (OSError, IndexError, ValueError):
         return round(os.getloadavg()[0]) if hasattr(os, "getloadavg") else 0
-    return max(0, running - own_running())
+    return max(0, running - min(own, own_running()))
 
 
 def own_running() -> int:

@@ -72,8 +72,10 @@ def test_busy_elsewhere_counts_real_busy_processes():
         for proc in busy:
             proc.kill()
             proc.wait()
-    # a process in a busy loop is always runnable: both are counted at every reading
-    assert min(counts) >= 2, counts
+    # a process in a busy loop is always runnable: both are counted, but a reading is not
+    # atomic (the kernel sums its run queues while tasks migrate, and this process's threads
+    # are read apart from the load), so a CI clone saw one reading of 20 count one of them
+    assert sorted(counts)[2] >= 2, counts  # at least 18 of the 20 readings count both
 
 
 def test_explore_takes_auto_and_refuses_a_bad_count(tmp_path, capsys):
