@@ -350,7 +350,7 @@ def _sum_of_rows(table: Tensor, index: Tensor) -> Tensor:
     G, U = table.shape
     N, W = index.shape
     padded = torch.cat([table, table.new_zeros(1, U)]).contiguous()  # row G adds 0
-    out = table.new_zeros(N, U)
+    out = table.new_empty(N, U) if W else table.new_zeros(N, U)  # every block is written
     columns = index.T.contiguous()  # [W, N]
     scratch = table.new_empty(min(N, BLOCK), U)  # each word's rows, reused
     for n0 in range(0, N if W else 0, BLOCK):

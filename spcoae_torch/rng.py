@@ -123,10 +123,13 @@ def stacked_inverse_cdf(cdf: Tensor, rank: Tensor, uniforms: Tensor) -> Tensor:
     start = torch.arange(Q, device=cdf.device, dtype=cdf.dtype).unsqueeze(-1)
     stacked = cdf + start  # row q spans [q, q + 1]
     buckets = guide_buckets(Q, G, uniforms.numel())
+
+    def search(rows: Tensor, u: Tensor) -> Tensor:  # the definition, for uniforms u of rows
+        found = torch.searchsorted(stacked.reshape(-1), rows.to(cdf.dtype) + u, right=True)
+        return found - rows * G
+
     if buckets is None:  # the plain search
-        values = rank.unsqueeze(-1).to(cdf.dtype) + uniforms
-        index = torch.searchsorted(stacked.reshape(-1), values, right=True)
-        return (index - rank.unsqueeze(-1) * G).clamp_(0, G - 1)
+        return search(rank.unsqueeze(-1), uniforms).clamp_(0, G - 1)
     first = ((stacked - start) * buckets).ceil_().long().clamp_(max=buckets)  # c <= j / B iff
     # first <= j: [Q, G] (the clamp only guards a row that ends above 1)
     below = torch.zeros(Q, buckets + 1, dtype=torch.long, device=cdf.device)
@@ -136,9 +139,7 @@ def stacked_inverse_cdf(cdf: Tensor, rank: Tensor, uniforms: Tensor) -> Tensor:
     key = bucket.add_((rank * buckets).unsqueeze(-1))  # (q, bucket)
     index = guide.reshape(-1).index_select(0, key.reshape(-1)).reshape(key.shape)  # [N, num]
     where = (index < 0).nonzero(as_tuple=True)
-    values = rank[where[0]].to(cdf.dtype) + uniforms[where]  # rank + u, searched
-    found = torch.searchsorted(stacked.reshape(-1), values, right=True) - rank[where[0]] * G
-    index[where] = found
+    index[where] = search(rank[where[0]], uniforms[where])
     return index.clamp_(0, G - 1)
 
 
