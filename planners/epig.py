@@ -61,11 +61,12 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   line above) depends on a triple only through its *key* ``(a, d, o*)``, since the prior's
   change in the column ``o*`` off the row ``m*`` is the same for every ``m*`` (checked), so
   the weights ``exp(G[m ≠ m*])`` and their sums over the units, ``Σ_m`` and ``Σ_m ·
-  p(s_t | m)``, are taken once per key and each triple takes its own unit out of them and
-  puts ``G[m*]`` in (absolute rounding about 1e-16 times the ratio of the key's sum to the
-  triple's normaliser; where that ratio exceeds ε^-¼ (about 10⁴ in float64), or ``G[m*]``
-  exceeds the key's weights by more than ``exp`` can hold, the triple's softmax is used,
-  :meth:`EPIGProblem._other_units`). A key's ``G[m ≠ m*] = logaddexp(LSE_{o≠o*} Λ_t[m, o],
+  p(s_t | m)``, are taken once per key; each triple puts ``G[m*]`` in the normaliser, its
+  key's ``Σ_m`` are summed per candidate and own unit with the triple's ``μ_n / Z_n``, and the
+  own unit's share of them is taken out once per such group (absolute rounding about 1e-16
+  times the ratio of the key's sum to the triple's normaliser; where that ratio exceeds
+  ε^-¼ (about 10⁴ in float64), or ``G[m*]`` exceeds the key's weights by more than ``exp``
+  can hold, the triple's softmax is used, :meth:`EPIGProblem._own_unit_sums`). A key's ``G[m ≠ m*] = logaddexp(LSE_{o≠o*} Λ_t[m, o],
   Λ_t[m, o*] + κ + ΔO)`` (the first line above) differs from its column ``(d, o*)``'s
   only by ``ΔO``, one number per target, so the sums are built in linear space from the
   columns' (:class:`ColumnSums`, once per decision): ``α Σ_m e^{rest − ρ} p(s_t | m) + β
@@ -74,8 +75,9 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   for ``N <= A D L K`` kept triples with ``N_k <= N`` keys (13 399 keys for 38 925 triples on
   benchmarks/decision.py's state), ``T`` targets and ``U`` distinct units (the cell
   posteriors and the prior's change per cell, the columns' sums, the sums of every key,
-  ``Q`` of every triple, then the joint summed per candidate and own unit, since ``p(s_a |
-  m*)`` and the updated pair depend on a triple only through ``m*``); memory ``O(N_c T max(M,
+  every triple's share of its key's sums added to its group (candidate, own unit: 4 685
+  groups there), then the joint from the groups, since ``p(s_a | m*)`` and the updated pair
+  depend on a triple only through ``m*``); memory ``O(N_c T max(M,
   V) + A_c U T V + A_c T V²)`` per chunk of candidates, chunked to ``max_elements`` (the
   target tables ``[T, D, L, K]`` and the columns' sums, ``2 D O T (M + V + 2)`` values, are
   held whole).
@@ -499,12 +501,22 @@ class EPIGProblem:
             )
         return column
 
-    def _leave_one_out(self, lam: Tensor) -> Tensor:
-        """``LSE_{o ≠ o*} lam[..., m, o]`` for every ``o*``: ``[..., M, O]`` -> ``[..., M, O]``."""
-        O = self.O
-        off = torch.full((O, O), 0.0, device=lam.device, dtype=lam.dtype)
-        off.fill_diagonal_(-torch.inf)
-        return torch.logsumexp(lam.unsqueeze(-2) + off, -1)
+    @staticmethod
+    def _leave_one_out(lam: Tensor) -> Tensor:
+        """``LSE_{o ≠ o*} lam[..., m, o]`` for every ``o*``: ``[..., M, O]`` -> ``[..., M, O]``.
+
+        In linear space, shifted by each row's maximum: one product with ``1 − I`` sums the
+        other terms (positive terms added, nothing subtracted). Where every other term
+        underflows (more than ~700 nats below the row's maximum in float64), those entries
+        are redone with ``logsumexp``."""
+        peak = finite_or_zero(lam.amax(-1, keepdim=True))
+        others = 1 - torch.eye(lam.shape[-1], dtype=lam.dtype, device=lam.device)
+        out = torch.matmul((lam - peak).exp(), others).log_().add_(peak)
+        lost = (out == -torch.inf).nonzero(as_tuple=True)
+        if lost[0].numel():  # underflow, or nothing else there (then -inf again)
+            rows = lam[lost[:-1]].scatter(-1, lost[-1][:, None], -torch.inf)
+            out[lost] = torch.logsumexp(rows, -1)
+        return out
 
     def _given_change(self, chunk: dict[str, Tensor], side: str) -> list[tuple[Tensor, Tensor]]:
         """For each given component on ``side`` (``"m"``: the units' index, ``"o"``: the
@@ -623,49 +635,66 @@ class EPIGProblem:
         updated = self._updated_units(values, values)  # log p(v_t | u ∪ v_a): [V_t, V_a, U]
         A, T, U = self.inputs.num_candidates, self.T, tables.U
         first = log_lik.exp()  # p(v_a | u): [V_a, U]
-        # p(v_a | u) p(v_t | u ∪ v_a): [U, V_a V_t]
+        lik = first.T  # p(v | u): [U, V]
+        # per own unit u*, against [S_own, S_star] (:meth:`_own_unit_sums`): p(v_a | u*) times
+        # p(v_t | u* ∪ v_a) and −p(v_t | u*) (the own unit taken out of S_Q): [2 U, V_a V_t]
         pair = (first[None] * updated.exp()).permute(2, 1, 0).reshape(U, V * V)
+        plain = (lik[:, :, None] * lik[:, None, :]).reshape(U, V * V)
+        own_terms = torch.cat([pair, -plain])
         out = torch.empty(A, device=tables.device, dtype=tables.dtype)
-        # per triple: π', Q [T, V]; per candidate: the sums per own unit [U, T, V], P [T, V, V]
+        # per triple: its key's Σ_m E p(v | m) [T, V]; per candidate: the sums per own unit
+        # [U, T, V] and P [T, V, V]
         sizes = dict(extra=T * V, fixed=U * T * V + T * V * V)
-        sums = ColumnSums.of(self.rest, self.col, self.column_units, first.T)
+        sums = ColumnSums.of(self.rest, self.col, self.column_units, lik)
         for a0, a1, log_post, kept in self.chunks(**sizes):
             t = self.triples(a0, a1, log_post, kept)
             size = a1 - a0
             u_star = t.units.gather(1, t.m[:, None])[:, 0]  # [N]
-            mass = t.log_mass.exp()  # μ_n
-            q, own = self._other_units(t, sums, first.T, u_star, mass)  # μ_n Q_n, μ_n π'_n[m*]
             # P = Σ_n μ_n p(v_a | m*_n) [Q_n + π'_n[m*] p(v_t | m*_n ∪ v_a)], summed per
             # (candidate, own unit) first: p(v_a | m*) depends on the triple only through m*
-            key = t.a * U + u_star
-            by_q = q.new_zeros(size * U, T, V).index_add_(0, key, q)
-            by_own = own.new_zeros(size * U, T).index_add_(0, key, own)
-            joint = torch.matmul(by_q.reshape(size, U, T * V).transpose(1, 2), first.T)
+            group = t.a * U + u_star
+            S_Q, S_star, S_own = self._own_unit_sums(
+                t, sums, lik, u_star, t.log_mass.exp(), group, size * U
+            )
+            joint = torch.matmul(S_Q.reshape(size, U, T * V).transpose(1, 2), first.T)
             joint = joint.reshape(size, T, V, V).transpose(2, 3)  # [A_c, T, V_a, V_t]
-            second = torch.matmul(by_own.reshape(size, U, T).transpose(1, 2), pair)
-            joint = joint + second.reshape(size, T, V, V)
-            out[a0:a1] = _mutual_information(joint).mean(-1)
+            weights = torch.cat([S_own.reshape(size, U, T), S_star.reshape(size, U, T)], 1)
+            joint = joint + torch.matmul(weights.transpose(1, 2), own_terms).reshape(size, T, V, V)
+            out[a0:a1] = _mutual_information(joint.clamp_(min=0)).mean(-1)
         return out
 
     @staticmethod
-    def _other_units(
-        t: Triples, sums: ColumnSums, lik: Tensor, u_star: Tensor, mass: Tensor
-    ) -> tuple[Tensor, Tensor]:
-        """``μ_n Q_n(t, v) = μ_n Σ_{m ≠ m*} π'_{n,t}[m] p(v | m)`` ``[N, T, V]`` and ``μ_n
-        π'_{n,t}[m*]`` ``[N, T]`` for the triples' masses ``mass [N]``, from the columns'
+    def _own_unit_sums(
+        t: Triples,
+        sums: ColumnSums,
+        lik: Tensor,
+        u_star: Tensor,
+        mass: Tensor,
+        group: Tensor,
+        groups: int,
+    ) -> tuple[Tensor, Tensor, Tensor]:
+        """The triples' ``μ_n Q_n(t, v) = μ_n Σ_{m ≠ m*} π'_{n,t}[m] p(v | m)`` and ``μ_n
+        π'_{n,t}[m*]`` summed per group (``group [N]`` in ``[0, groups)``: the exact mode's
+        candidate and own unit), for the triples' masses ``mass [N]``, from the columns'
         linear tables ``sums`` (:class:`ColumnSums`) and the probabilities ``lik [U, V]`` of
-        every value under every distinct unit.
+        every value under every distinct unit. Returns ``S_Q [groups, T, V]``, ``S_star
+        [groups, T]`` and ``S_own [groups, T]`` with
+
+            Σ_{n ∈ g} μ_n Q_n(t, v) = S_Q[g, t, v] − S_star[g, t] p(v | u*_g),
+            Σ_{n ∈ g} μ_n π'_{n,t}[m*] = S_own[g, t].
 
         With ``E = exp(G[m ≠ m*] − peak)`` of the triple's key (at every ``m``), ``π' = E``
         with ``E[m*]`` replaced by ``exp(own − peak)``, over ``Z = Σ_m E − E[m*] + exp(own −
         peak)``, so the sums over the units are taken once per key (``Σ_m E`` and ``Σ_m E
-        p(v | m)``, two terms of the key's column each, :class:`ColumnSums`) and a triple
-        only takes its own unit out (all units, less the own one: absolute rounding of about
-        ε times ``Σ_m E / Z``, ε the dtype's resolution). Where taking it out loses more than
-        a quarter of the digits (``Z < ε^¼ Σ_m E``: four in float64, the own unit held almost
-        all the weight before the update and little after) or ``own`` exceeds the other units
-        by more than half the dtype's exponent range (``exp`` would overflow), those triples
-        are computed from their softmax."""
+        p(v | m)``, two terms of the key's column each, :class:`ColumnSums`): ``S_Q`` sums
+        ``μ_n / Z`` times the key's ``Σ_m E p(v | m)`` (every unit, the own one too) and
+        ``S_star`` sums ``μ_n E[m*] / Z``, the own unit's share of it, which the caller takes
+        out once per group (absolute rounding of about ε times ``Σ_n μ_n Σ_m E / Z``, ε the
+        dtype's resolution). Where taking it out loses more than a quarter of the digits
+        (``Z < ε^¼ Σ_m E``: four in float64, the own unit held almost all the weight before
+        the update and little after) or ``own`` exceeds the other units by more than half the
+        dtype's exponent range (``exp`` would overflow), those triples are computed from
+        their softmax and added to ``S_Q`` (nothing to ``S_star``)."""
         T = t.own.shape[1]
         targets = torch.arange(T, device=t.own.device)
         info = torch.finfo(t.own.dtype)
@@ -677,8 +706,7 @@ class EPIGProblem:
         total = torch.addcmul(sums.rest_sum[c] * alpha, sums.col_sum[c], beta)  # Σ_m E
         total = total.index_select(0, key)  # [N, T]
         rest, col = sums.rest_lik.index_select(0, c), sums.col_lik.index_select(0, c)
-        weighted = rest.mul_(alpha.unsqueeze(-1)).addcmul_(col, beta.unsqueeze(-1))
-        weighted = weighted.index_select(0, key)  # Σ_m E p(v | m): [N, T, V]
+        weighted = rest.mul_(alpha.unsqueeze(-1)).addcmul_(col, beta.unsqueeze(-1))  # [K, T, V]
         own_row = c.index_select(0, key) * M + t.m  # the own unit's row of E: [N]
         alpha, beta = alpha.index_select(0, key), beta.index_select(0, key)
         e_star = torch.addcmul(
@@ -690,18 +718,20 @@ class EPIGProblem:
         e_own = lift.clamp(max=reach).exp()
         Z = total - e_star + e_own
         scale = mass[:, None] / Z  # μ_n / Z: [N, T]
-        q = weighted.addcmul_(e_star[:, :, None], lik[u_star][:, None, :], value=-1)
-        q = q.mul_(scale[:, :, None]).clamp_(min=0)
-        own = e_own * scale
         bad = ((Z < digits * total) | (lift > reach)).any(-1).nonzero()[:, 0]
+        scale[bad] = 0.0  # from the softmax below, not from the key's sums
+        S_Q = weighted.new_zeros(groups, T, lik.shape[1])
+        S_Q.index_add_(0, group, weighted.index_select(0, key).mul_(scale[:, :, None]))
+        S_star = scale.new_zeros(groups, T).index_add_(0, group, e_star.mul_(scale))
+        S_own = scale.new_zeros(groups, T).index_add_(0, group, e_own.mul_(scale))
         if bad.numel():  # from the softmax of G, as the module docstring writes it
             pi = softmax(t.logits(bad[:, None], targets))  # π' [N_b, T, M]
             own_b = pi.gather(-1, t.m[bad][:, None, None].expand(-1, T, 1))[..., 0]
             q_b = torch.bmm(pi, lik[t.units[bad]])
             q_b = q_b.sub_(own_b[:, :, None] * lik[u_star[bad]][:, None, :]).clamp_(min=0)
-            q[bad] = q_b * mass[bad, None, None]
-            own[bad] = own_b * mass[bad, None]
-        return q, own
+            S_Q.index_add_(0, group[bad], q_b.mul_(mass[bad, None, None]))
+            S_own.index_add_(0, group[bad], own_b.mul_(mass[bad, None]))
+        return S_Q, S_star, S_own
 
     def _updated_units(self, new: dict[str, Tensor], at: dict[str, Tensor]) -> Tensor:
         """``log p(at[t] | u ∪ new[a])`` for every distinct unit ``u``: ``[T, A, U]``."""

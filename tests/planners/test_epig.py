@@ -320,11 +320,13 @@ def test_epig_cost_refuses_an_eta_the_other_cost_planners_refuse(eta):
 
 
 @pytest.mark.parametrize("attach", ["C", "i"])
-def test_the_other_units_taken_per_key_equal_the_softmax_and_fall_back_where_digits_go(attach):
-    """``EPIGProblem._other_units`` sums the units once per (candidate, particle, column) key,
-    from the columns' linear tables (``ColumnSums``), and takes the own unit out per triple;
-    it equals ``Σ_{m ≠ m*} π'[m] p(v | m)`` and ``π'[m*]`` from the softmax of each triple's
-    ``G`` (nothing subtracted, the log tables), with the words on ``C`` or on ``i``; and where
+def test_the_own_unit_sums_equal_the_softmax_and_fall_back_where_digits_go(attach):
+    """``EPIGProblem._own_unit_sums`` sums the units once per (candidate, particle, column)
+    key, from the columns' linear tables (``ColumnSums``), sums the triples per group, and
+    the own unit is taken out per group: ``S_Q − S_star p(v | u*)`` and ``S_own`` equal the
+    group sums of ``μ Σ_{m ≠ m*} π'[m] p(v | m)`` and ``μ π'[m*]`` from the softmax of each
+    triple's ``G`` (nothing subtracted, the log tables), with the words on ``C`` or on ``i``,
+    for groups of one triple each and for groups of several; and where
     the own unit held nearly all the weight before the update and little after (its column's
     tables raised by 40 nats at the own unit: taking it out of the sum would lose every digit)
     it falls back to that softmax. The triples of a key share its sums; one key holds triples
@@ -363,12 +365,21 @@ def test_the_other_units_taken_per_key_equal_the_softmax_and_fall_back_where_dig
     rest[column, :, unit] += 40.0
     col[column, :, unit] += 40.0
     dominated = dataclasses.replace(t, rest=rest, col=col)
+    by_unit = t.a * problem.tables.U + u_star  # the exact mode's groups, several triples each
+    assert torch.unique(by_unit).numel() < N
     for case in (t, dominated):
         sums = ColumnSums.of(case.rest, case.col, problem.column_units, lik)
-        q, own = EPIGProblem._other_units(case, sums, lik, u_star, mass)
         q_ref, own_ref = reference(case)
-        torch.testing.assert_close(q, q_ref, rtol=0, atol=1e-14)
-        torch.testing.assert_close(own, own_ref, rtol=0, atol=1e-14)
+        for group, groups in ((torch.arange(N), N), (by_unit, int(by_unit.max()) + 1)):
+            S_Q, S_star, S_own = EPIGProblem._own_unit_sums(
+                case, sums, lik, u_star, mass, group, groups
+            )
+            own_unit = torch.zeros(groups, dtype=torch.long).index_copy_(0, group, u_star)
+            q = S_Q - S_star[:, :, None] * lik[own_unit][:, None, :]
+            expected = torch.zeros_like(S_Q).index_add_(0, group, q_ref)
+            torch.testing.assert_close(q, expected, rtol=0, atol=1e-14)
+            expected = torch.zeros_like(S_own).index_add_(0, group, own_ref)
+            torch.testing.assert_close(S_own, expected, rtol=0, atol=1e-14)
 
 
 def test_float32_scores_the_float64_state_alike(setting):
@@ -416,3 +427,24 @@ def test_sampled_epig_with_two_sampled_modalities_is_centred_on_the_exact_value(
         pf.update({**observation, "tone": [tone]})
     _, z = sampled_against_exact(model, pf)
     assert bool((z.abs() < 4).all()), z
+
+
+def test_the_leave_one_out_log_sums_equal_logsumexp_where_terms_underflow():
+    """``EPIGProblem._leave_one_out`` (in linear space, one product with ``1 − I``) equals
+    ``logsumexp`` over every other entry of the row: rows with ``-inf`` entries, a row with one
+    finite entry (``-inf`` left at it), a row of ``-inf``, and a row whose maximum is 900 nats
+    above the rest (every other term underflows against it: redone by ``logsumexp``)."""
+    from spcoae_torch.planners.epig import EPIGProblem
+
+    generator = torch.Generator().manual_seed(0)
+    lam = 30 * torch.randn(7, 3, 6, dtype=torch.float64, generator=generator)
+    lam[0, 0, :4] = -torch.inf
+    lam[1, 1] = -torch.inf
+    lam[2, 2] = -torch.inf
+    lam[2, 2, 3] = 4.0
+    lam[3, 0, 2] = 900.0
+    off = torch.zeros(6, 6, dtype=torch.float64).fill_diagonal_(-torch.inf)
+    expected = torch.logsumexp(lam.unsqueeze(-2) + off, -1)
+    got = EPIGProblem._leave_one_out(lam)
+    assert torch.isfinite(got[3, 0]).all() and got[3, 0, 2] < 200  # the underflowed entry
+    torch.testing.assert_close(got, expected, rtol=1e-13, atol=0)
