@@ -66,12 +66,15 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   own unit's share of them is taken out once per such group (absolute rounding about 1e-16
   times the ratio of the key's sum to the triple's normaliser; where that ratio exceeds
   ε^-¼ (about 10⁴ in float64), or ``G[m*]`` exceeds the key's weights by more than ``exp``
-  can hold, the triple's softmax is used, :meth:`EPIGProblem._own_unit_sums`). A key's ``G[m ≠ m*] = logaddexp(LSE_{o≠o*} Λ_t[m, o],
-  Λ_t[m, o*] + κ + ΔO)`` (the first line above) differs from its column ``(d, o*)``'s
-  only by ``ΔO``, one number per target, so the sums are built in linear space from the
-  columns' (:class:`ColumnSums`, once per decision): ``α Σ_m e^{rest − ρ} p(s_t | m) + β
-  Σ_m e^{col − χ} p(s_t | m)``, two scalars per key and target, with no log, ``exp`` or product over
-  the units per key. Cost ``O(D (L K)² + A D L K + D O T M V + N_k T V + N T V + A U T V²)``
+  can hold, the triple's softmax is used, :meth:`EPIGProblem._own_unit_sums`). A key's
+  ``G[m ≠ m*] = logaddexp(LSE_{o≠o*} Λ_t[m, o], Λ_t[m, o*] + κ + ΔO)`` (the first line
+  above) differs from its column ``(d, o*)``'s only by ``ΔO``, one number per target, so the
+  sums are built in linear space from the columns' (:class:`ColumnSums`, once per
+  decision): ``α Σ_m e^{rest − ρ} p(s_t | m) + β Σ_m e^{col − χ} p(s_t | m)``, two scalars
+  per key and target, with no log, ``exp`` or product over the units per key; the own unit's
+  ``exp(G[m*] − peak)`` likewise from its (particle, cell) pair's two exponentials (once per
+  decision, :meth:`EPIGProblem._pair_exps`), with no ``exp`` per triple.
+  Cost ``O(D (L K)² + A D L K + D O T M V + N_k T V + N T V + A U T V²)``
   for ``N <= A D L K`` kept triples with ``N_k <= N`` keys (13 399 keys for 38 925 triples on
   benchmarks/decision.py's state), ``T`` targets and ``U`` distinct units (the cell
   posteriors and the prior's change per cell, the columns' sums, the sums of every key,
@@ -309,8 +312,10 @@ class Triples:
     the own one ``m*``: ``G[m ≠ m*] = logaddexp(rest[c, t, m], col[c, t, m] + delta[k, t])``
     with the *column* ``c = (d, o*)``'s tables (``rest = LSE_{o≠o*} Λ_t[m, o]``, ``col =
     Λ_t[m, o*] + κ``, shared by every candidate) and the *key* ``k = (a, d, o*)``'s change of
-    the given modalities ``delta`` (``ΔO``); the own unit's weight once per triple (``own``).
-    :meth:`logits` puts them together.
+    the given modalities ``delta`` (``ΔO``); the own unit's weight per triple, ``G[m*] =
+    logaddexp(pair_row, pair_star + ΔO) + ΔU`` from the tables of its (particle, cell)
+    *pair* (shared by every candidate) and the change ``ΔU`` of the given modalities on the
+    units' index (:meth:`own_logits`). :meth:`logits` puts them together.
 
     Attributes:
         a, d, m, o: ``[N]`` the candidate (within the chunk), particle, unit and other index.
@@ -319,8 +324,12 @@ class Triples:
         column: ``[K]`` the column ``d O + o*`` of each key, in ``[0, D O)``.
         delta: ``[K, T]`` ``ΔO`` of every key.
         rest, col: ``[D O, T, M]`` the columns' tables (the problem's, not copied).
-        own: ``[N, T]`` ``G[m*]`` of every triple.
         units: ``[N, M]`` the distinct unit of each of the particle's units.
+        pair: ``[N]`` the (particle, cell) pair of each triple, in ``[0, P)``.
+        pair_row, pair_star: ``[P, T]`` the pairs' ``LSE_{o≠o*} (Λ_t[m*, o] + κ[m*, o])`` and
+            ``Λ_t[m*, o*] + κ[m*, o*]`` (the problem's).
+        unit_change: ``[N, T]`` ``ΔU`` of every triple, ``None`` where no given modality
+            hangs from the units' index.
     """
 
     a: Tensor
@@ -333,8 +342,20 @@ class Triples:
     delta: Tensor
     rest: Tensor
     col: Tensor
-    own: Tensor
     units: Tensor
+    pair: Tensor
+    pair_row: Tensor
+    pair_star: Tensor
+    unit_change: Tensor | None
+
+    def own_logits(self, n: Tensor, target: Tensor) -> Tensor:
+        """``G[m*]`` of triples ``n`` at targets ``target`` (broadcast together to ``[*B]``)."""
+        n, target = torch.broadcast_tensors(n, target)
+        p = self.pair[n]
+        own = torch.logaddexp(
+            self.pair_row[p, target], self.pair_star[p, target] + self.delta[self.key[n], target]
+        )
+        return own if self.unit_change is None else own + self.unit_change[n, target]
 
     def key_logits(self, k: Tensor, target: Tensor) -> Tensor:
         """``G[m ≠ m*]`` of keys ``k`` at targets ``target`` (broadcast together to ``[*B]``),
@@ -362,7 +383,8 @@ class Triples:
     def _with_own(self, G: Tensor, n: Tensor, target: Tensor) -> Tensor:
         """``G [*B, M]`` with each triple's own unit ``m*`` set to ``own[n, target]``."""
         n, target = torch.broadcast_tensors(n, target)
-        return G.scatter(-1, self.m[n].unsqueeze(-1), self.own[n, target].unsqueeze(-1))
+        own = self.own_logits(n, target)
+        return G.scatter(-1, self.m[n].unsqueeze(-1), own.unsqueeze(-1))
 
 
 @dataclass(frozen=True)
@@ -576,6 +598,21 @@ class EPIGProblem:
         row = self.lam_by_m[d, m] + kappa[rows, m][:, None]  # [P, T, O]
         other = torch.arange(self.O, device=used.device)[None, None, :] != o[:, None, None]
         self.pair_row = torch.logsumexp(row.masked_fill(~other, -torch.inf), -1)
+        self.pair_column = d * self.O + o
+
+    @staticmethod
+    def _pair_exps(
+        sums: ColumnSums, pair_row: Tensor, pair_star: Tensor, pair_column: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """``exp(pair_row − ρ)`` and ``exp(pair_star − χ)`` of every pair (``[P, T]``, the
+        tables of :meth:`_prepare_pairs`) against the peaks of its column (``pair_column
+        [P]``; :class:`ColumnSums`, 0 in place of ``-inf``): ``[P, T]`` each, so that a
+        triple's ``exp(G[m*] − peak) = (α e_row + β e_star) e^{ΔU}`` with its key's ``α``,
+        ``β`` (no ``exp`` per triple). Both are at most ``e^κ`` of the own row: ``pair_row``
+        is the own row's ``rest`` plus the prior's change there, ``pair_star`` its ``col``."""
+        row = (pair_row - finite_or_zero(sums.rest_peak.index_select(0, pair_column))).exp()
+        star = (pair_star - finite_or_zero(sums.col_peak.index_select(0, pair_column))).exp()
+        return row, star
 
     def _merge_alike(self, log_post: Tensor) -> Tensor:
         """``log p_d(cell | x_a)`` ``[A, D, M O]`` with each class of alike cells merged into
@@ -619,13 +656,16 @@ class EPIGProblem:
         delta_o = torch.zeros(first.shape[0], self.T, dtype=mass.dtype, device=mass.device)
         for change, inverse in self._given_change(chunk, "o"):
             delta_o = delta_o + change.permute(1, 2, 0)[ka, inverse[kd, ko]]  # ΔO: [K, T]
-        pair = self.pair_index[d, c]
-        own = torch.logaddexp(self.pair_row[pair], self.pair_star[pair] + delta_o[key])
+        delta_u = None
         for change, inverse in self._given_change(chunk, "m"):
-            own = own + change.permute(1, 2, 0)[a, inverse[d, m]]  # + ΔU: [N, T]
+            change = change.permute(1, 2, 0)[a, inverse[d, m]]  # ΔU: [N, T]
+            delta_u = change if delta_u is None else delta_u + change
         units = self.tables.unit_inverse[d]  # [N, M]
         column = kd * O + ko
-        return Triples(a, d, m, o, log_mass, key, column, delta_o, self.rest, self.col, own, units)
+        return Triples(
+            a, d, m, o, log_mass, key, column, delta_o, self.rest, self.col, units,
+            self.pair_index[d, c], self.pair_row, self.pair_star, delta_u,
+        )  # fmt: skip
 
     # -- the modes ---------------------------------------------------------------------------------
     def exact(self, values: dict[str, Tensor], V: int) -> Tensor:
@@ -646,7 +686,9 @@ class EPIGProblem:
         # [U, T, V] and P [T, V, V]
         sizes = dict(extra=T * V, fixed=U * T * V + T * V * V)
         sums = ColumnSums.of(self.rest, self.col, self.column_units, lik)
-        for a0, a1, log_post, kept in self.chunks(**sizes):
+        chunks = self.chunks(**sizes)
+        pair_exps = self._pair_exps(sums, self.pair_row, self.pair_star, self.pair_column)
+        for a0, a1, log_post, kept in chunks:
             t = self.triples(a0, a1, log_post, kept)
             size = a1 - a0
             u_star = t.units.gather(1, t.m[:, None])[:, 0]  # [N]
@@ -654,10 +696,10 @@ class EPIGProblem:
             # (candidate, own unit) first: p(v_a | m*) depends on the triple only through m*
             group = t.a * U + u_star
             S_Q, S_star, S_own = self._own_unit_sums(
-                t, sums, lik, u_star, t.log_mass.exp(), group, size * U
+                t, sums, pair_exps, lik, u_star, t.log_mass.exp(), group, size * U
             )
-            joint = torch.matmul(S_Q.reshape(size, U, T * V).transpose(1, 2), first.T)
-            joint = joint.reshape(size, T, V, V).transpose(2, 3)  # [A_c, T, V_a, V_t]
+            joint = torch.matmul(first, S_Q.reshape(size, U, T * V))  # [A_c, V_a, T V_t]
+            joint = joint.reshape(size, V, T, V).transpose(1, 2)  # [A_c, T, V_a, V_t]
             weights = torch.cat([S_own.reshape(size, U, T), S_star.reshape(size, U, T)], 1)
             joint = joint + torch.matmul(weights.transpose(1, 2), own_terms).reshape(size, T, V, V)
             out[a0:a1] = _mutual_information(joint.clamp_(min=0)).mean(-1)
@@ -667,6 +709,7 @@ class EPIGProblem:
     def _own_unit_sums(
         t: Triples,
         sums: ColumnSums,
+        pair_exps: tuple[Tensor, Tensor],
         lik: Tensor,
         u_star: Tensor,
         mass: Tensor,
@@ -676,8 +719,9 @@ class EPIGProblem:
         """The triples' ``μ_n Q_n(t, v) = μ_n Σ_{m ≠ m*} π'_{n,t}[m] p(v | m)`` and ``μ_n
         π'_{n,t}[m*]`` summed per group (``group [N]`` in ``[0, groups)``: the exact mode's
         candidate and own unit), for the triples' masses ``mass [N]``, from the columns'
-        linear tables ``sums`` (:class:`ColumnSums`) and the probabilities ``lik [U, V]`` of
-        every value under every distinct unit. Returns ``S_Q [groups, T, V]``, ``S_star
+        linear tables ``sums`` (:class:`ColumnSums`), the pairs' ``pair_exps``
+        (:meth:`_pair_exps`) and the probabilities ``lik [U, V]`` of every value under every
+        distinct unit. Returns ``S_Q [groups, T, V]``, ``S_star
         [groups, T]`` and ``S_own [groups, T]`` with
 
             Σ_{n ∈ g} μ_n Q_n(t, v) = S_Q[g, t, v] − S_star[g, t] p(v | u*_g),
@@ -695,9 +739,9 @@ class EPIGProblem:
         the update and little after) or ``own`` exceeds the other units by more than half the
         dtype's exponent range (``exp`` would overflow), those triples are computed from
         their softmax and added to ``S_Q`` (nothing to ``S_star``)."""
-        T = t.own.shape[1]
-        targets = torch.arange(T, device=t.own.device)
-        info = torch.finfo(t.own.dtype)
+        T = t.delta.shape[1]
+        targets = torch.arange(T, device=t.delta.device)
+        info = torch.finfo(t.delta.dtype)
         digits, reach = info.eps**0.25, 0.5 * math.log(info.max)
         c, key, M = t.column, t.key, t.units.shape[1]
         shifted = sums.col_peak[c] + t.delta  # χ + ΔO: [K, T]
@@ -714,12 +758,14 @@ class EPIGProblem:
             beta,
             sums.col_exp.index_select(0, own_row),
         )  # E[m*]: [N, T]
-        lift = t.own - peak.index_select(0, key)
-        e_own = lift.clamp(max=reach).exp()
+        e_row, e_pair = (x.index_select(0, t.pair) for x in pair_exps)
+        e_own = torch.addcmul(e_row.mul_(alpha), e_pair, beta)  # exp(G[m*] − peak): [N, T]
+        if t.unit_change is not None:
+            e_own.mul_(t.unit_change.exp())  # e^{ΔU}
         Z = total - e_star + e_own
         scale = mass[:, None] / Z  # μ_n / Z: [N, T]
-        bad = ((Z < digits * total) | (lift > reach)).any(-1).nonzero()[:, 0]
-        scale[bad] = 0.0  # from the softmax below, not from the key's sums
+        bad = ((Z < digits * total) | ~(e_own <= math.exp(reach))).any(-1).nonzero()[:, 0]
+        scale[bad], e_own[bad] = 0.0, 0.0  # from the softmax below, not from the key's sums
         S_Q = weighted.new_zeros(groups, T, lik.shape[1])
         S_Q.index_add_(0, group, weighted.index_select(0, key).mul_(scale[:, :, None]))
         S_star = scale.new_zeros(groups, T).index_add_(0, group, e_star.mul_(scale))
@@ -910,7 +956,7 @@ class UnitMixture:
 
     @classmethod
     def of(cls, t: Triples, U: int, size: int) -> UnitMixture:
-        N, T = t.own.shape
+        N, T = t.key.shape[0], t.delta.shape[1]
         pi = softmax(t.all_logits())  # π'_{n,t}: [N, T, M]
         mass = t.log_mass.exp()  # μ_n
         u_star = t.units.gather(1, t.m[:, None])[:, 0]  # [N]

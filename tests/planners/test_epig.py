@@ -329,8 +329,9 @@ def test_the_own_unit_sums_equal_the_softmax_and_fall_back_where_digits_go(attac
     for groups of one triple each and for groups of several; and where
     the own unit held nearly all the weight before the update and little after (its column's
     tables raised by 40 nats at the own unit: taking it out of the sum would lose every digit)
-    it falls back to that softmax. The triples of a key share its sums; one key holds triples
-    of several own units."""
+    it falls back to that softmax, as where the own unit's weight after the update is beyond
+    ``exp`` against the others (its pair's tables raised by 800 nats). The triples of a key
+    share its sums; one key holds triples of several own units."""
     from spcoae_torch.planners.base import ScoringInputs
     from spcoae_torch.planners.epig import ColumnSums, EPIGProblem
 
@@ -348,7 +349,7 @@ def test_the_own_unit_sums_equal_the_softmax_and_fall_back_where_digits_go(attac
     lik = problem.tables.unit_log_likelihood(values, V).exp().T  # p(v | u): [U, V]
     (chunk,) = problem.chunks()
     t = problem.triples(*chunk)
-    N, T = t.own.shape
+    N, T = t.key.shape[0], t.delta.shape[1]
     mass = torch.rand(N, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
 
     def reference(t):
@@ -365,21 +366,26 @@ def test_the_own_unit_sums_equal_the_softmax_and_fall_back_where_digits_go(attac
     rest[column, :, unit] += 40.0
     col[column, :, unit] += 40.0
     dominated = dataclasses.replace(t, rest=rest, col=col)
+    raised = torch.zeros_like(t.pair_row).index_fill_(0, t.pair[first], 800.0)
+    beyond = dataclasses.replace(t, pair_row=t.pair_row + raised, pair_star=t.pair_star + raised)
     by_unit = t.a * problem.tables.U + u_star  # the exact mode's groups, several triples each
     assert torch.unique(by_unit).numel() < N
-    for case in (t, dominated):
+    for case in (t, dominated, beyond):
         sums = ColumnSums.of(case.rest, case.col, problem.column_units, lik)
         q_ref, own_ref = reference(case)
+        pair_exps = EPIGProblem._pair_exps(sums, case.pair_row, case.pair_star, problem.pair_column)
         for group, groups in ((torch.arange(N), N), (by_unit, int(by_unit.max()) + 1)):
             S_Q, S_star, S_own = EPIGProblem._own_unit_sums(
-                case, sums, lik, u_star, mass, group, groups
+                case, sums, pair_exps, lik, u_star, mass, group, groups
             )
             own_unit = torch.zeros(groups, dtype=torch.long).index_copy_(0, group, u_star)
             q = S_Q - S_star[:, :, None] * lik[own_unit][:, None, :]
             expected = torch.zeros_like(S_Q).index_add_(0, group, q_ref)
-            torch.testing.assert_close(q, expected, rtol=0, atol=1e-14)
+            # rounding of about ε per unit of mass summed: 1e-14 times a group's mass
+            atol = 1e-14 * float(mass.new_zeros(groups).index_add_(0, group, mass).max())
+            torch.testing.assert_close(q, expected, rtol=0, atol=atol)
             expected = torch.zeros_like(S_own).index_add_(0, group, own_ref)
-            torch.testing.assert_close(S_own, expected, rtol=0, atol=1e-14)
+            torch.testing.assert_close(S_own, expected, rtol=0, atol=atol)
 
 
 def test_float32_scores_the_float64_state_alike(setting):
