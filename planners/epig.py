@@ -465,6 +465,7 @@ class EPIGProblem:
         self.rest = self._leave_one_out(lam_t).permute(1, 3, 0, 2).flatten(0, 1).contiguous()
         self.col = (self.lam_by_o + self.kappa_column.unsqueeze(2)).flatten(0, 1)
         self.column_units = tables.unit_inverse.repeat_interleave(self.O, 0)  # [D O, M]
+        self._changes: dict[str, Tensor] = {}  # _given_change's whole tables, by component
 
     # -- shared tables ----------------------------------------------------------------------------
     def _log_terms(self, values: dict[str, Tensor]) -> Tensor:
@@ -540,16 +541,26 @@ class EPIGProblem:
             out[lost] = torch.logsumexp(rows, -1)
         return out
 
-    def _given_change(self, chunk: dict[str, Tensor], side: str) -> list[tuple[Tensor, Tensor]]:
+    def _given_change(self, a0: int, a1: int, side: str) -> list[tuple[Tensor, Tensor]]:
         """For each given component on ``side`` (``"m"``: the units' index, ``"o"``: the
-        other): its change at the targets ``[T, A_c, U_g]`` and its distinct slots ``[D, S]``."""
+        other): its change at the targets once candidate ``a`` in ``a0:a1`` is added to each
+        of its ``U_g`` distinct slots, ``[T, A_c, U_g]``, and the slots ``[D, S]``. Computed
+        for every candidate at once, and kept for the other chunks, when that table (``T A
+        U_g`` values) fits ``max_elements``; else for these candidates."""
         out = []
         for c in self.tables.given:
             on_m = c.attach == self.units.name
             if on_m != (side == "m"):
                 continue
             slots = self.tables.slots[c.name]
-            change = _updated_log_predictive(c, slots.unique, chunk[c.name], self.targets[c.name])
+            x, at = self.inputs.candidates[c.name], self.targets[c.name]
+            size = self.T * x.shape[0] * next(iter(slots.unique.values())).shape[0]
+            if c.name not in self._changes and size <= self.planner.max_elements:
+                self._changes[c.name] = _updated_log_predictive(c, slots.unique, x, at)
+            if c.name in self._changes:
+                change = self._changes[c.name][:, a0:a1]
+            else:
+                change = _updated_log_predictive(c, slots.unique, x[a0:a1], at)
             out.append((change, slots.inverse))
         return out
 
@@ -648,16 +659,15 @@ class EPIGProblem:
         total = torch.zeros_like(log_total).index_add_(0, a, (mass - shift).exp())
         log_mass = mass - (total.log()[a] + shift)
         m, o = c // O, c % O
-        chunk = {name: x[a0:a1] for name, x in self.inputs.candidates.items()}
         # G[m ≠ m*] once per key (a, d, o*): the column o* with the given modalities' ΔO
         _, key = torch.unique((a * self.D + d) * O + o, return_inverse=True)
         first = first_rows(key)
         ka, kd, ko = a[first], d[first], o[first]
         delta_o = torch.zeros(first.shape[0], self.T, dtype=mass.dtype, device=mass.device)
-        for change, inverse in self._given_change(chunk, "o"):
+        for change, inverse in self._given_change(a0, a1, "o"):
             delta_o = delta_o + change.permute(1, 2, 0)[ka, inverse[kd, ko]]  # ΔO: [K, T]
         delta_u = None
-        for change, inverse in self._given_change(chunk, "m"):
+        for change, inverse in self._given_change(a0, a1, "m"):
             change = change.permute(1, 2, 0)[a, inverse[d, m]]  # ΔU: [N, T]
             delta_u = change if delta_u is None else delta_u + change
         units = self.tables.unit_inverse[d]  # [N, M]
