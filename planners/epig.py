@@ -774,7 +774,8 @@ class EPIGProblem:
             e_own.mul_(t.unit_change.exp())  # e^{ΔU}
         Z = total - e_star + e_own
         scale = mass[:, None] / Z  # μ_n / Z: [N, T]
-        bad = ((Z < digits * total) | ~(e_own <= math.exp(reach))).any(-1).nonzero()[:, 0]
+        low = torch.add(Z, total, alpha=-digits).amin(-1)  # < 0 where Z < ε^¼ Σ_m E
+        bad = ((low < 0) | ~(e_own.amax(-1) <= math.exp(reach))).nonzero()[:, 0]
         scale[bad], e_own[bad] = 0.0, 0.0  # from the softmax below, not from the key's sums
         S_Q = weighted.new_zeros(groups, T, lik.shape[1])
         S_Q.index_add_(0, group, weighted.index_select(0, key).mul_(scale[:, :, None]))
