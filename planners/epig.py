@@ -665,10 +665,10 @@ class EPIGProblem:
         ka, kd, ko = a[first], d[first], o[first]
         delta_o = torch.zeros(first.shape[0], self.T, dtype=mass.dtype, device=mass.device)
         for change, inverse in self._given_change(a0, a1, "o"):
-            delta_o = delta_o + change.permute(1, 2, 0)[ka, inverse[kd, ko]]  # ΔO: [K, T]
+            delta_o = delta_o + _rows_at(change, ka, inverse[kd, ko])  # ΔO: [K, T]
         delta_u = None
         for change, inverse in self._given_change(a0, a1, "m"):
-            change = change.permute(1, 2, 0)[a, inverse[d, m]]  # ΔU: [N, T]
+            change = _rows_at(change, a, inverse[d, m])  # ΔU: [N, T]
             delta_u = change if delta_u is None else delta_u + change
         units = self.tables.unit_inverse[d]  # [N, M]
         column = kd * O + ko
@@ -754,11 +754,13 @@ class EPIGProblem:
         info = torch.finfo(t.delta.dtype)
         digits, reach = info.eps**0.25, 0.5 * math.log(info.max)
         c, key, M = t.column, t.key, t.units.shape[1]
-        shifted = sums.col_peak[c] + t.delta  # χ + ΔO: [K, T]
-        peak = finite_or_zero(torch.maximum(sums.rest_peak[c], shifted))
-        alpha, beta = (sums.rest_peak[c] - peak).exp(), (shifted - peak).exp()  # [K, T]
-        total = torch.addcmul(sums.rest_sum[c] * alpha, sums.col_sum[c], beta)  # Σ_m E
-        total = total.index_select(0, key)  # [N, T]
+        rho, shifted = sums.rest_peak.index_select(0, c), sums.col_peak.index_select(0, c)
+        shifted += t.delta  # χ + ΔO: [K, T]
+        peak = finite_or_zero(torch.maximum(rho, shifted))
+        alpha, beta = (rho - peak).exp_(), (shifted - peak).exp_()  # [K, T]
+        total = sums.rest_sum.index_select(0, c).mul_(alpha)
+        total = total.addcmul_(sums.col_sum.index_select(0, c), beta).index_select(0, key)
+        # total: Σ_m E, [N, T]
         rest, col = sums.rest_lik.index_select(0, c), sums.col_lik.index_select(0, c)
         weighted = rest.mul_(alpha.unsqueeze(-1)).addcmul_(col, beta.unsqueeze(-1))  # [K, T, V]
         own_row = c.index_select(0, key) * M + t.m  # the own unit's row of E: [N]
@@ -1048,6 +1050,12 @@ def _tolerance(t: Tensor) -> float:
     float64, a thousand times the resolution in float32 (its log-probabilities round at about
     1e-7 relative, so a float64 tolerance refused every float32 state, the default on CUDA)."""
     return max(1e-9, 1e3 * torch.finfo(t.dtype).eps)
+
+
+def _rows_at(change: Tensor, a: Tensor, slot: Tensor) -> Tensor:
+    """``change[:, a, slot].T`` of a table ``[T, A, S]``: ``[N, T]`` for ``a, slot [N]``."""
+    T, A, S = change.shape
+    return change.permute(1, 2, 0).reshape(A * S, T).index_select(0, a * S + slot)
 
 
 def _first_alike(keys: Tensor) -> Tensor:
