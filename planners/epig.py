@@ -75,8 +75,8 @@ symmetry of the particle swaps: the empty slots) are merged first. At Experiment
   ``exp(G[m*] − peak)`` likewise from its (particle, cell) pair's two exponentials (once per
   decision, :meth:`EPIGProblem._pair_exps`), with no ``exp`` per triple.
   Cost ``O(D (L K)² + A D L K + D O T M V + N_k T V + N T V + A U T V²)``
-  for ``N <= A D L K`` kept triples with ``N_k <= N`` keys (13 399 keys for 38 925 triples on
-  benchmarks/decision.py's state), ``T`` targets and ``U`` distinct units (the cell
+  for ``N <= A D L K`` kept triples with ``N_k <= N`` keys (13 400 keys for 38 927 triples on
+  benchmarks/decision.py's state, twelfth session), ``T`` targets and ``U`` distinct units (the cell
   posteriors and the prior's change per cell, the columns' sums, the sums of every key,
   every triple's share of its key's sums added to its group (candidate, own unit: 4 685
   groups there), then the joint from the groups, since ``p(s_a | m*)`` and the updated pair
@@ -529,13 +529,15 @@ class EPIGProblem:
         """``LSE_{o ≠ o*} lam[..., m, o]`` for every ``o*``: ``[..., M, O]`` -> ``[..., M, O]``.
 
         In linear space, shifted by each row's maximum: one product with ``1 − I`` sums the
-        other terms (positive terms added, nothing subtracted). Where every other term
-        underflows (more than ~700 nats below the row's maximum in float64), those entries
-        are redone with ``logsumexp``."""
+        other terms (positive terms added, nothing subtracted). Where their sum falls below
+        the dtype's smallest normal number (the other terms more than ~708 nats below the
+        row's maximum in float64, ~87 in float32: subnormal, with digits lost, or 0), those
+        entries are redone with ``logsumexp``."""
         peak = finite_or_zero(lam.amax(-1, keepdim=True))
         others = 1 - torch.eye(lam.shape[-1], dtype=lam.dtype, device=lam.device)
-        out = torch.matmul((lam - peak).exp(), others).log_().add_(peak)
-        lost = (out == -torch.inf).nonzero(as_tuple=True)
+        total = torch.matmul((lam - peak).exp(), others)
+        out = total.log().add_(peak)
+        lost = (total < torch.finfo(lam.dtype).tiny).nonzero(as_tuple=True)
         if lost[0].numel():  # underflow, or nothing else there (then -inf again)
             rows = lam[lost[:-1]].scatter(-1, lost[-1][:, None], -torch.inf)
             out[lost] = torch.logsumexp(rows, -1)
@@ -619,8 +621,11 @@ class EPIGProblem:
         tables of :meth:`_prepare_pairs`) against the peaks of its column (``pair_column
         [P]``; :class:`ColumnSums`, 0 in place of ``-inf``): ``[P, T]`` each, so that a
         triple's ``exp(G[m*] − peak) = (α e_row + β e_star) e^{ΔU}`` with its key's ``α``,
-        ``β`` (no ``exp`` per triple). Both are at most ``e^κ`` of the own row: ``pair_row``
-        is the own row's ``rest`` plus the prior's change there, ``pair_star`` its ``col``."""
+        ``β`` (no ``exp`` per triple). Neither comes near ``exp``'s range: ``pair_row`` is the
+        own row's ``rest`` plus the prior's change on that row (so ``e_row <= e^{max κ}``),
+        ``pair_star`` its ``col`` with the change at the cell itself in place of the column's
+        (``e_star <= e^{κ[m*, o*] − κ_col[m*]}``, up to e^4.6 measured); a triple beyond it
+        falls back to its softmax all the same (:meth:`_own_unit_sums`)."""
         row = (pair_row - finite_or_zero(sums.rest_peak.index_select(0, pair_column))).exp()
         star = (pair_star - finite_or_zero(sums.col_peak.index_select(0, pair_column))).exp()
         return row, star

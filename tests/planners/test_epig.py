@@ -330,8 +330,9 @@ def test_the_own_unit_sums_equal_the_softmax_and_fall_back_where_digits_go(attac
     the own unit held nearly all the weight before the update and little after (its column's
     tables raised by 40 nats at the own unit: taking it out of the sum would lose every digit)
     it falls back to that softmax, as where the own unit's weight after the update is beyond
-    ``exp`` against the others (its pair's tables raised by 800 nats). The triples of a key
-    share its sums; one key holds triples of several own units."""
+    ``exp`` against the others (its pair's tables raised by 800 nats), each at every target
+    and at one target only (a triple falls back when any target needs it). The triples of a
+    key share its sums; one key holds triples of several own units."""
     from spcoae_torch.planners.base import ScoringInputs
     from spcoae_torch.planners.epig import ColumnSums, EPIGProblem
 
@@ -362,15 +363,20 @@ def test_the_own_unit_sums_equal_the_softmax_and_fall_back_where_digits_go(attac
     assert t.key.max() + 1 < N  # triples share keys: the sums per key are shared
     first = first_rows(t.key)  # one triple per key: its own unit 40 nats above the others
     column, unit = t.column[t.key[first]], t.m[first]
-    rest, col = t.rest.clone(), t.col.clone()
-    rest[column, :, unit] += 40.0
-    col[column, :, unit] += 40.0
-    dominated = dataclasses.replace(t, rest=rest, col=col)
-    raised = torch.zeros_like(t.pair_row).index_fill_(0, t.pair[first], 800.0)
-    beyond = dataclasses.replace(t, pair_row=t.pair_row + raised, pair_star=t.pair_star + raised)
+    cases = [t]
+    for targets in (slice(None), slice(0, 1)):  # every target, the first only
+        rest, col = t.rest.clone(), t.col.clone()
+        rest[column, targets, unit] += 40.0
+        col[column, targets, unit] += 40.0
+        cases.append(dataclasses.replace(t, rest=rest, col=col))
+        raised = torch.zeros_like(t.pair_row)
+        raised[t.pair[first], targets] = 800.0
+        cases.append(
+            dataclasses.replace(t, pair_row=t.pair_row + raised, pair_star=t.pair_star + raised)
+        )
     by_unit = t.a * problem.tables.U + u_star  # the exact mode's groups, several triples each
     assert torch.unique(by_unit).numel() < N
-    for case in (t, dominated, beyond):
+    for case in cases:
         sums = ColumnSums.of(case.rest, case.col, problem.column_units, lik)
         q_ref, own_ref = reference(case)
         pair_exps = EPIGProblem._pair_exps(sums, case.pair_row, case.pair_star, problem.pair_column)
@@ -438,8 +444,10 @@ def test_sampled_epig_with_two_sampled_modalities_is_centred_on_the_exact_value(
 def test_the_leave_one_out_log_sums_equal_logsumexp_where_terms_underflow():
     """``EPIGProblem._leave_one_out`` (in linear space, one product with ``1 − I``) equals
     ``logsumexp`` over every other entry of the row: rows with ``-inf`` entries, a row with one
-    finite entry (``-inf`` left at it), a row of ``-inf``, and a row whose maximum is 900 nats
-    above the rest (every other term underflows against it: redone by ``logsumexp``)."""
+    finite entry (``-inf`` left at it), a row of ``-inf``, a row whose maximum is 900 nats
+    above the rest (every other term underflows against it) and one whose other terms are
+    740 nats below it (subnormal: digits lost), both redone by ``logsumexp``; in float64 and
+    float32."""
     from spcoae_torch.planners.epig import EPIGProblem
 
     generator = torch.Generator().manual_seed(0)
@@ -449,8 +457,71 @@ def test_the_leave_one_out_log_sums_equal_logsumexp_where_terms_underflow():
     lam[2, 2] = -torch.inf
     lam[2, 2, 3] = 4.0
     lam[3, 0, 2] = 900.0
-    off = torch.zeros(6, 6, dtype=torch.float64).fill_diagonal_(-torch.inf)
+    inf = torch.inf
+    lam[4, 0] = torch.tensor([0.0, -740.0, -740.3, -741.0, -inf, -742.0])
+    off = torch.zeros(6, 6, dtype=torch.float64).fill_diagonal_(-inf)
     expected = torch.logsumexp(lam.unsqueeze(-2) + off, -1)
     got = EPIGProblem._leave_one_out(lam)
     assert torch.isfinite(got[3, 0]).all() and got[3, 0, 2] < 200  # the underflowed entry
     torch.testing.assert_close(got, expected, rtol=1e-13, atol=0)
+    narrow = lam.float()
+    narrow[4, 0] = torch.tensor([0.0, -95.0, -95.3, -96.0, -inf, -97.0])  # float32's subnormals
+    expected = torch.logsumexp(narrow.double().unsqueeze(-2) + off, -1)
+    got = EPIGProblem._leave_one_out(narrow)
+    torch.testing.assert_close(got.double(), expected, rtol=1e-6, atol=0)
+
+
+@pytest.mark.parametrize("words_on,position_on", [("C", "i"), ("i", "i"), ("C", "C"), ("i", "C")])
+def test_exact_epig_equals_the_literal_look_ahead_for_every_attachment(words_on, position_on):
+    """Exact EPIG against the literal look-ahead through the model's own terms, for the words
+    and the position on either index (a given modality on the units' index takes EPIG's
+    ``ΔU`` path, on the other index its ``ΔO``; the independent reference covers the paper's
+    words on C, position on i). For every particle, cell ``(l, k)`` and answer ``s_a``: the
+    observation ``(x_a, s_a)`` is added by ``model.assign`` and the target's predictive
+    ``p(s_t | x_t)`` is enumerated from the updated state with ``model.log_joint``,
+
+        P(s_a, s_t) = Σ_r w_r Σ_{l,k} p_r(l, k, s_a | x_a) p(s_t | x_t, Z^r + (x_a, s_a) at l, k),
+
+    then the mutual information averaged over the targets (every candidate); rtol 1e-9."""
+    from spcoae_torch.planners.epig import _mutual_information
+
+    model = SpatialConceptModel(
+        [
+            GaussianPosition(
+                m0=H["m0"], kappa0=H["kappa0"], V0=H["V0"], nu0=NU0, attach=position_on
+            ),
+            BagOfWords(H["beta"], vocabulary=VOCABULARY, attach=words_on),
+        ],
+        ConceptPrior(alpha=H["alpha"], gamma=H["gamma"], L=2, K=3),
+    )
+    pf = ParticleFilter(model, 6, seed=3, dtype=torch.float64, ess_threshold=1e-12)
+    for observation in OBSERVATIONS:
+        pf.update(observation)
+    state, w = pf.state, pf.weights()
+    R, G = w.shape[0], len(VOCABULARY)
+
+    def encoded(x, word=None):
+        said = {} if word is None else {"words": [VOCABULARY[word]]}
+        values = model.encode({"position": x, **said}, device=w.device, dtype=w.dtype)
+        return {name: value.unsqueeze(0) for name, value in values.items()}  # [1, *event]
+
+    def log_terms(n_ci, stats, x, word=None):  # log q̃(l, k) [R, L K]
+        return model.log_joint(n_ci, stats, encoded(x, word)).flatten(1)
+
+    expected = []
+    for xa in CANDIDATES.tolist():
+        P = torch.zeros(len(CANDIDATES), G, G, dtype=torch.float64)
+        evidence = torch.logsumexp(log_terms(state.n_ci, state.stats, xa), 1)  # log p_r(x_a)
+        for sa in range(G):
+            cells = (log_terms(state.n_ci, state.stats, xa, sa) - evidence[:, None]).exp()
+            for cell in range(model.L * model.K):
+                l, k = torch.full((R,), cell // model.K), torch.full((R,), cell % model.K)
+                n_ci, stats = model.assign(state.n_ci, state.stats, encoded(xa, sa), l, k)
+                for t, xt in enumerate(CANDIDATES.tolist()):
+                    den = torch.logsumexp(log_terms(n_ci, stats, xt), 1)
+                    for st in range(G):
+                        p_t = (torch.logsumexp(log_terms(n_ci, stats, xt, st), 1) - den).exp()
+                        P[t, sa, st] += (w * cells[:, cell] * p_t).sum()
+        expected.append(float(_mutual_information(P).mean()))
+    planner = ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0)
+    np.testing.assert_allclose(score(planner, model, pf).utilities.numpy(), expected, rtol=1e-9)
