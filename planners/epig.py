@@ -617,18 +617,18 @@ class EPIGProblem:
     def _pair_exps(
         sums: ColumnSums, pair_row: Tensor, pair_star: Tensor, pair_column: Tensor
     ) -> tuple[Tensor, Tensor]:
-        """``exp(pair_row − ρ)`` and ``exp(pair_star − χ)`` of every pair (``[P, T]``, the
-        tables of :meth:`_prepare_pairs`) against the peaks of its column (``pair_column
+        """``e_row = exp(pair_row − ρ)`` and ``e_cell = exp(pair_star − χ)`` of every pair (the
+        ``[P, T]`` tables of :meth:`_prepare_pairs`) against the peaks of its column (``pair_column
         [P]``; :class:`ColumnSums`, 0 in place of ``-inf``): ``[P, T]`` each, so that a
-        triple's ``exp(G[m*] − peak) = (α e_row + β e_star) e^{ΔU}`` with its key's ``α``,
+        triple's ``exp(G[m*] − peak) = (α e_row + β e_cell) e^{ΔU}`` with its key's ``α``,
         ``β`` (no ``exp`` per triple). Neither comes near ``exp``'s range: ``pair_row`` is the
         own row's ``rest`` plus the prior's change on that row (so ``e_row <= e^{max κ}``),
         ``pair_star`` its ``col`` with the change at the cell itself in place of the column's
-        (``e_star <= e^{κ[m*, o*] − κ_col[m*]}``, up to e^4.6 measured); a triple beyond it
+        (``e_cell <= e^{κ[m*, o*] − κ_col[m*]}``, up to e^4.6 measured); a triple beyond it
         falls back to its softmax all the same (:meth:`_own_unit_sums`)."""
         row = (pair_row - finite_or_zero(sums.rest_peak.index_select(0, pair_column))).exp()
-        star = (pair_star - finite_or_zero(sums.col_peak.index_select(0, pair_column))).exp()
-        return row, star
+        cell = (pair_star - finite_or_zero(sums.col_peak.index_select(0, pair_column))).exp()
+        return row, cell
 
     def _merge_alike(self, log_post: Tensor) -> Tensor:
         """``log p_d(cell | x_a)`` ``[A, D, M O]`` with each class of alike cells merged into
@@ -775,8 +775,8 @@ class EPIGProblem:
             beta,
             sums.col_exp.index_select(0, own_row),
         )  # E[m*]: [N, T]
-        e_row, e_pair = (x.index_select(0, t.pair) for x in pair_exps)
-        e_own = torch.addcmul(e_row.mul_(alpha), e_pair, beta)  # exp(G[m*] − peak): [N, T]
+        e_row, e_cell = (x.index_select(0, t.pair) for x in pair_exps)
+        e_own = torch.addcmul(e_row.mul_(alpha), e_cell, beta)  # exp(G[m*] − peak): [N, T]
         if t.unit_change is not None:
             e_own.mul_(t.unit_change.exp())  # e^{ΔU}
         Z = total - e_star + e_own
