@@ -482,9 +482,8 @@ def test_exact_epig_equals_the_literal_look_ahead_for_every_attachment(words_on,
 
         P(s_a, s_t) = Σ_r w_r Σ_{l,k} p_r(l, k, s_a | x_a) p(s_t | x_t, Z^r + (x_a, s_a) at l, k),
 
-    then the mutual information averaged over the targets (every candidate); rtol 1e-9."""
-    from spcoae_torch.planners.epig import _mutual_information
-
+    then the reference's mutual information averaged over the targets (every candidate);
+    rtol 1e-9."""
     model = SpatialConceptModel(
         [
             GaussianPosition(
@@ -522,6 +521,6 @@ def test_exact_epig_equals_the_literal_look_ahead_for_every_attachment(words_on,
                     for st in range(G):
                         p_t = (torch.logsumexp(log_terms(n_ci, stats, xt, st), 1) - den).exp()
                         P[t, sa, st] += (w * cells[:, cell] * p_t).sum()
-        expected.append(float(_mutual_information(P).mean()))
+        expected.append(float(np.mean([mutual_information(p) for p in P.numpy()])))
     planner = ExpectedPredictiveInformationGain("exact", targets="all", prune=0.0)
     np.testing.assert_allclose(score(planner, model, pf).utilities.numpy(), expected, rtol=1e-9)
