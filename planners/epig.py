@@ -348,43 +348,36 @@ class Triples:
     pair_star: Tensor
     unit_change: Tensor | None
 
-    def own_logits(self, n: Tensor, target: Tensor) -> Tensor:
-        """``G[m*]`` of triples ``n`` at targets ``target`` (broadcast together to ``[*B]``)."""
-        n, target = torch.broadcast_tensors(n, target)
-        p = self.pair[n]
-        own = torch.logaddexp(
-            self.pair_row[p, target], self.pair_star[p, target] + self.delta[self.key[n], target]
-        )
-        return own if self.unit_change is None else own + self.unit_change[n, target]
+    def own_logits(self, n: Tensor) -> Tensor:
+        """``G[m*]`` of triples ``n [N_b]`` at every target: ``[N_b, T]``."""
+        p = self.pair.index_select(0, n)
+        after = self.pair_star.index_select(0, p) + self.delta.index_select(0, self.key[n])
+        own = torch.logaddexp(self.pair_row.index_select(0, p), after)
+        return own if self.unit_change is None else own + self.unit_change.index_select(0, n)
 
-    def key_logits(self, k: Tensor, target: Tensor) -> Tensor:
-        """``G[m ≠ m*]`` of keys ``k`` at targets ``target`` (broadcast together to ``[*B]``),
-        at every ``m``: ``[*B, M]``."""
-        k, target = torch.broadcast_tensors(k, target)
-        c = self.column[k]
-        return torch.logaddexp(
-            self.rest[c, target], self.col[c, target] + self.delta[k, target, None]
-        )
+    def key_logits(self, k: Tensor) -> Tensor:
+        """``G[m ≠ m*]`` of keys ``k [K_b]`` at every target and unit: ``[K_b, T, M]``."""
+        c = self.column.index_select(0, k)
+        delta = self.delta.index_select(0, k).unsqueeze(-1)
+        return torch.logaddexp(self.rest.index_select(0, c), self.col.index_select(0, c) + delta)
 
-    def logits(self, n: Tensor, target: Tensor) -> Tensor:
-        """``G[n, target]``, the target's log unit weights after the update: ``[*B, M]`` for
-        triple indices ``n`` and targets ``target`` (broadcast together to ``[*B]``)."""
-        return self._with_own(self.key_logits(self.key[n], target), n, target)
+    def logits(self, n: Tensor) -> Tensor:
+        """``G`` of triples ``n [N_b]``, the target's log unit weights after the update, at
+        every target and unit: ``[N_b, T, M]``."""
+        return self._with_own(self.key_logits(self.key.index_select(0, n)), n)
 
     def all_logits(self) -> Tensor:
         """``G`` of every triple at every target, ``[N, T, M]``: each key's once (``[K, T,
         M]``), then each triple's own unit."""
-        K, T = self.delta.shape
-        targets = torch.arange(T, device=self.delta.device)
-        keys = torch.arange(K, device=self.delta.device)
-        n = torch.arange(self.key.shape[0], device=self.key.device)[:, None]
-        return self._with_own(self.key_logits(keys[:, None], targets)[self.key], n, targets)
+        keys = torch.arange(self.delta.shape[0], device=self.delta.device)
+        n = torch.arange(self.key.shape[0], device=self.key.device)
+        return self._with_own(self.key_logits(keys).index_select(0, self.key), n)
 
-    def _with_own(self, G: Tensor, n: Tensor, target: Tensor) -> Tensor:
-        """``G [*B, M]`` with each triple's own unit ``m*`` set to ``own[n, target]``."""
-        n, target = torch.broadcast_tensors(n, target)
-        own = self.own_logits(n, target)
-        return G.scatter(-1, self.m[n].unsqueeze(-1), own.unsqueeze(-1))
+    def _with_own(self, G: Tensor, n: Tensor) -> Tensor:
+        """``G [N_b, T, M]`` of triples ``n [N_b]`` with each one's own unit ``m*`` set to
+        its ``G[m*]``."""
+        at = self.m.index_select(0, n)[:, None, None].expand(-1, G.shape[1], 1)
+        return G.scatter(-1, at, self.own_logits(n).unsqueeze(-1))
 
 
 @dataclass(frozen=True)
@@ -755,7 +748,6 @@ class EPIGProblem:
         dtype's exponent range (``exp`` would overflow), those triples are computed from
         their softmax and added to ``S_Q`` (nothing to ``S_star``)."""
         T = t.delta.shape[1]
-        targets = torch.arange(T, device=t.delta.device)
         info = torch.finfo(t.delta.dtype)
         digits, reach = info.eps**0.25, 0.5 * math.log(info.max)
         c, key, M = t.column, t.key, t.units.shape[1]
@@ -789,7 +781,7 @@ class EPIGProblem:
         S_star = scale.new_zeros(groups, T).index_add_(0, group, e_star.mul_(scale))
         S_own = scale.new_zeros(groups, T).index_add_(0, group, e_own.mul_(scale))
         if bad.numel():  # from the softmax of G, as the module docstring writes it
-            pi = softmax(t.logits(bad[:, None], targets))  # π' [N_b, T, M]
+            pi = softmax(t.logits(bad))  # π' [N_b, T, M]
             own_b = pi.gather(-1, t.m[bad][:, None, None].expand(-1, T, 1))[..., 0]
             q_b = torch.bmm(pi, lik[t.units[bad]])
             q_b = q_b.sub_(own_b[:, :, None] * lik[u_star[bad]][:, None, :]).clamp_(min=0)

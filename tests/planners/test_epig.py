@@ -354,7 +354,7 @@ def test_the_own_unit_sums_equal_the_softmax_and_fall_back_where_digits_go(attac
     mass = torch.rand(N, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
 
     def reference(t):
-        pi = torch.softmax(t.logits(torch.arange(N)[:, None], torch.arange(T)), -1)
+        pi = torch.softmax(t.logits(torch.arange(N)), -1)
         own = pi.gather(-1, t.m[:, None, None].expand(-1, T, 1))[..., 0]
         others = pi.scatter(-1, t.m[:, None, None].expand(-1, T, 1), 0.0)
         return torch.bmm(others, lik[t.units]) * mass[:, None, None], own * mass[:, None]
