@@ -139,7 +139,7 @@ from spcoae_torch.planners.base import (
 )
 from spcoae_torch.planners.distinct import distinct_particles
 from spcoae_torch.planners.registry import option, register_planner
-from spcoae_torch.planners.tables import PseudoObservationTables, softmax
+from spcoae_torch.planners.tables import PseudoObservationTables, log_einsum, softmax
 from spcoae_torch.planners.travel_cost import WithTravelCost, check_eta
 from spcoae_torch.rng import finite_or_zero
 
@@ -519,22 +519,12 @@ class EPIGProblem:
 
     @staticmethod
     def _leave_one_out(lam: Tensor) -> Tensor:
-        """``LSE_{o ≠ o*} lam[..., m, o]`` for every ``o*``: ``[..., M, O]`` -> ``[..., M, O]``.
-
-        In linear space, shifted by each row's maximum: one product with ``1 − I`` sums the
-        other terms (positive terms added, nothing subtracted). Where their sum falls below
-        the dtype's smallest normal number (the other terms more than ~708 nats below the
-        row's maximum in float64, ~87 in float32: subnormal, with digits lost, or 0), those
-        entries are redone with ``logsumexp``."""
-        peak = finite_or_zero(lam.amax(-1, keepdim=True))
-        others = 1 - torch.eye(lam.shape[-1], dtype=lam.dtype, device=lam.device)
-        total = torch.matmul((lam - peak).exp(), others)
-        out = total.log().add_(peak)
-        lost = (total < torch.finfo(lam.dtype).tiny).nonzero(as_tuple=True)
-        if lost[0].numel():  # underflow, or nothing else there (then -inf again)
-            rows = lam[lost[:-1]].scatter(-1, lost[-1][:, None], -torch.inf)
-            out[lost] = torch.logsumexp(rows, -1)
-        return out
+        """``LSE_{o ≠ o*} lam[..., m, o]`` for every ``o*``: ``[..., M, O]`` -> ``[..., M, O]``,
+        the log-space product with ``log(1 − I)`` (:func:`log_einsum`: linear space, shifted
+        by each row's maximum, the entries that underflow redone by ``logsumexp``)."""
+        O = lam.shape[-1]
+        others = torch.zeros(O, O, dtype=lam.dtype, device=lam.device).fill_diagonal_(-torch.inf)
+        return log_einsum("xo,op->xp", lam.reshape(-1, O), others).reshape(lam.shape)
 
     def _given_change(self, a0: int, a1: int, side: str) -> list[tuple[Tensor, Tensor]]:
         """For each given component on ``side`` (``"m"``: the units' index, ``"o"``: the

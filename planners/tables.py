@@ -545,9 +545,10 @@ def log_einsum(
     Each factor is shifted by its maximum over ``k``, so it costs one ``exp`` per element of
     each factor and one product, with no copy holding every term; the shifts are added back
     afterwards (``log_b``'s first with ``shift_b_first``: the order changes the last bit, and
-    each caller keeps the one its recorded results were computed with). Entries that
-    underflow (every term more than ~700 nats below the factors' maxima) are redone with
-    ``logsumexp``, those entries only. A plain (batched) matrix product
+    each caller keeps the one its recorded results were computed with). Entries whose
+    product falls below the dtype's smallest normal number (every term more than ~708 nats
+    below the factors' maxima in float64, ~87 in float32: 0, or subnormal with digits lost)
+    are redone with ``logsumexp``, those entries only. A plain (batched) matrix product
     ``"...nk,...kp->...np"`` goes to ``torch.matmul`` (``mm`` in 2-D), any other contraction
     to ``torch.einsum`` (a permuted ``bmm``).
 
@@ -572,12 +573,15 @@ def log_einsum(
     full = out_letters + k
     a_shift = _aligned(a_max, a_letters, full)[..., 0]
     b_shift = _aligned(b_max, b_letters, full)[..., 0]
+    tiny = torch.finfo(product.dtype).tiny
+    # one pass: every factor is at most 1, so only a product below ``tiny`` (or NaN) is lost
+    lost = product.numel() > 0 and not bool(product.amin() >= tiny)
+    where = (product < tiny).nonzero(as_tuple=True) if lost else None
     if shift_b_first:
         out = product.log_() + b_shift + a_shift
     else:
         out = product.log_() + a_shift + b_shift
-    if not bool(torch.isfinite(out.sum())):  # one pass: the sum of finite logs is finite
-        where = (~torch.isfinite(out)).nonzero(as_tuple=True)
+    if where is not None and where[0].numel():
         shape = (*out.shape, log_a.shape[a_letters.index(k)])
         terms = (
             _aligned(log_a, a_letters, full).expand(shape)[where]
