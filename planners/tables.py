@@ -45,7 +45,7 @@ from torch import Tensor
 
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
-from spcoae_torch.models.base import Component, Stats
+from spcoae_torch.models.base import Component, Stats, first_rows
 from spcoae_torch.rng import categorical, finite_or_zero, shifted_exp
 
 
@@ -330,12 +330,17 @@ class PseudoObservationTables:
             self.unit_inverse = keys[0]
             self.unit_slot = {self.sampled[0].name: None}  # the identity
             self.U = self.slots[self.sampled[0].name].count
-        else:
-            stacked = torch.stack(keys, -1).reshape(self.R * self.M, len(keys))
-            unit_keys, inverse = torch.unique(stacked, dim=0, return_inverse=True)
+        else:  # the distinct (slot, slot, ..) tuples in lexicographic order, ranked pairwise
+            inverse = keys[0].reshape(-1)
+            for c, k in zip(self.sampled[1:], keys[1:], strict=True):
+                pairs = inverse * self.slots[c.name].count + k.reshape(-1)
+                _, inverse = torch.unique(pairs, return_inverse=True)  # 1-D: a sort
+            first = first_rows(inverse)  # [U]: a (particle, unit) of each distinct unit
             self.unit_inverse = inverse.reshape(self.R, self.M)
-            self.unit_slot = {c.name: unit_keys[:, i] for i, c in enumerate(self.sampled)}
-            self.U = unit_keys.shape[0]
+            self.unit_slot = {
+                c.name: k.reshape(-1)[first] for c, k in zip(self.sampled, keys, strict=True)
+            }
+            self.U = first.shape[0]
 
     def component_slots(self, units: Tensor, component: Component) -> Tensor:
         """The distinct slot of sampled ``component`` (a row of ``slots[name].unique``) in each

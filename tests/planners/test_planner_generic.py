@@ -41,6 +41,37 @@ def test_units_follow_the_attachments(attach, units):
     assert tables.U <= state.num_particles * tables.M
 
 
+@pytest.mark.parametrize("flags", [["C"], ["i"], ["C", "i"]])
+def test_the_units_are_the_distinct_slot_tuples_in_lexicographic_order(flags):
+    """A unit is the tuple of every sampled component's distinct slot: the words', then each
+    flag's (one and two more components, on ``C`` and on ``i``), numbered in lexicographic
+    order (the order of ``torch.unique(dim=0)``), against the tuples listed in Python."""
+    rng = np.random.default_rng(3)
+    model = tiny_model(extra=[Flag(f"flag{n}", attach) for n, attach in enumerate(flags)])
+    observations = [
+        {
+            "position": rng.normal(0, 1.5, 2).tolist(),
+            "words": [WORDS[int(rng.integers(3))]],
+            **{f"flag{n}": int(rng.random() < 0.5) for n in range(len(flags))},
+        }
+        for _ in range(8)
+    ]
+    state = filtered_state(model, observations, 300, seed=2)
+    tables = PseudoObservationTables(model, state, ["position"])
+    names = [c.name for c in tables.sampled]
+    keys = [
+        tables.units.keys(tables.slots[name].inverse, model.component(name).attach)
+        for name in names
+    ]
+    tuples = [tuple(int(k[r, m]) for k in keys) for r in range(tables.R) for m in range(tables.M)]
+    distinct = sorted(set(tuples))
+    assert tables.U == len(distinct)
+    number = {t: u for u, t in enumerate(distinct)}
+    assert tables.unit_inverse.reshape(-1).tolist() == [number[t] for t in tuples]
+    for i, name in enumerate(names):
+        assert tables.unit_slot[name].tolist() == [t[i] for t in distinct]
+
+
 @pytest.mark.parametrize("attach", ["C", "i"])
 @pytest.mark.parametrize("form", ["paper", "conditional", "bayes"])
 def test_exact_mode_with_a_third_modality_matches_brute_force(attach, form):
