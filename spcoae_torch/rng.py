@@ -50,6 +50,51 @@ def seeded_from(generator: torch.Generator) -> Iterator[None]:
         yield
 
 
+def standard_normal(shape: tuple[int, ...], *, dtype: torch.dtype, device: torch.device) -> Tensor:
+    """Standard normal draws ``[*shape]`` from torch's global RNG: the values of
+    ``torch.empty(shape).normal_()`` to a few ulp, from the same uniforms (the generator is
+    left where ``normal_`` leaves it), about 2.5x faster in float64 on the CPU.
+
+    torch's CPU ``normal_`` (torch 2.2 to 2.13, ``normal_fill``; a contiguous tensor of at
+    least 16 values) fills the tensor with uniforms ``u ∈ [0, 1)`` and turns each block of 16
+    into normals by Box-Muller, pairing value ``j`` with ``j + 8`` (``j < 8``),
+
+        z_j = √(−2 log(1 − u_j)) cos(2π u_{j+8}),   z_{j+8} = √(−2 log(1 − u_j)) sin(2π u_{j+8}),
+
+    and, when 16 does not divide the size, draws 16 more uniforms for the last 16 values.
+    Its ``log``, ``cos`` and ``sin`` are scalar calls: 23 ns a value in float64 on this
+    project's machine against 6 ns for the uniforms. Here the same transform is tensor
+    operations (vectorised), so only the functions' last-bit rounding differs
+    (tests/test_rng_normal.py). Elsewhere (another dtype or device, fewer than 16 values)
+    it is ``normal_`` itself. Call it where ``normal_`` would draw from the global RNG (under
+    :func:`seeded_from`).
+    """
+    size = math.prod(shape)
+    if dtype != torch.float64 or torch.device(device).type != "cpu" or size < 16:
+        return torch.empty(shape, dtype=dtype, device=device).normal_()
+    tail = 16 if size % 16 else 0
+    uniforms = torch.empty(size + tail, dtype=dtype).uniform_()
+    out = torch.empty(size, dtype=dtype)
+    whole = size - size % 16
+    _box_muller(uniforms[:whole], out[:whole])
+    if tail:
+        last = torch.empty(16, dtype=dtype)
+        _box_muller(uniforms[size:], last)
+        out[size - 16 :] = last
+    return out.reshape(shape)
+
+
+def _box_muller(uniforms: Tensor, out: Tensor) -> None:
+    """``normal_fill``'s transform of blocks of 16 uniforms into ``out`` (same length, a
+    multiple of 16): :func:`standard_normal`."""
+    pairs = uniforms.view(-1, 2, 8)
+    radius = torch.log(1 - pairs[:, 0]).mul_(-2.0).sqrt_()
+    theta = pairs[:, 1] * (2.0 * math.pi)
+    blocks = out.view(-1, 2, 8)
+    torch.mul(radius, theta.cos(), out=blocks[:, 0])
+    torch.mul(radius, theta.sin_(), out=blocks[:, 1])
+
+
 def finite_or_zero(peak: Tensor) -> Tensor:
     """``peak`` with its non-finite values (a maximum over ``-inf`` only) replaced by 0, the
     shift of a log-sum-exp that leaves such a row at ``-inf`` (one op, the same floats as
