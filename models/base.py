@@ -24,7 +24,9 @@ Shape conventions (``*B`` is any batch shape, ``R|1`` is ``R`` or a broadcast ``
 
 from __future__ import annotations
 
+import functools
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from typing import Any, Literal
 
 import torch
@@ -139,6 +141,14 @@ class Component(ABC):
         drawing = {key: t.transpose(0, 1) for key, t in unique.items()}  # [1, U, ...]
         x = self.sample(drawing, slot.unsqueeze(-1), generator)  # [N, 1, *event]
         return self.log_predictive(unique, x)[..., 0]
+
+    def sample_scorer(self, unique: Stats) -> Callable[[Tensor, torch.Generator], Tensor]:
+        """:meth:`sample_log_predictive` on the distinct slots ``unique`` for many calls (a
+        planner's decision draws in chunks): ``scorer(slot, generator)`` is
+        ``sample_log_predictive(unique, slot, generator)``. The default binds ``unique``; a
+        component may compute once what depends on the slots only (the Gaussian's factors
+        and quadratic forms, :class:`~spcoae_torch.models.gaussian_position.StudentTDraws`)."""
+        return functools.partial(self.sample_log_predictive, unique)
 
     @abstractmethod
     def entropy(self, stats: Stats) -> Tensor:

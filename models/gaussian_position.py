@@ -15,8 +15,10 @@ Statistics per particle and slot: ``n [R, K]``, ``sum_x [R, K, D]``, ``sum_xx [R
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -25,7 +27,7 @@ import torch
 from torch import Tensor
 
 from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot
-from spcoae_torch.rng import seeded_from
+from spcoae_torch.rng import seeded_from, standard_normal
 
 
 class GaussianPosition(Component):
@@ -143,15 +145,21 @@ class GaussianPosition(Component):
         if D == 2:
             return self._planar_log_predictive(stats, x)
         df, loc, tril = self.student_t(stats)
-        log_norm = (
+        log_norm = self._log_normaliser(df, tril)
+        distance = mahalanobis(tril, loc, x.unsqueeze(-2), self._prior_terms(loc)[0])
+        return distance.div_(df).log1p_().mul_(-0.5 * (df + D)).sub_(log_norm)  # in place
+
+    def _log_normaliser(self, df: Tensor, tril: Tensor) -> Tensor:
+        """``log Z`` of ``St(·, L Lᵀ, df)`` per slot, ``[..]``: ``log |L| + D/2 log(df π) +
+        log Γ(df/2) − log Γ((df + D)/2)``."""
+        D = self.dim
+        return (
             tril.diagonal(dim1=-2, dim2=-1).log().sum(-1)
             + 0.5 * D * df.log()
             + 0.5 * D * math.log(math.pi)
             + torch.lgamma(0.5 * df)
             - torch.lgamma(0.5 * (df + D))
         )
-        distance = mahalanobis(tril, loc, x.unsqueeze(-2), self._prior_terms(loc)[0])
-        return distance.div_(df).log1p_().mul_(-0.5 * (df + D)).sub_(log_norm)  # in place
 
     def _planar_log_predictive(self, stats: Stats, x: Tensor) -> Tensor:
         """:meth:`log_predictive` for ``D = 2`` with no Cholesky factor and no ``lgamma``.
@@ -236,6 +244,25 @@ class GaussianPosition(Component):
         with seeded_from(generator):
             return dist.MultivariateStudentT(df, loc, tril, validate_args=False).sample()
 
+    def sample_log_predictive(
+        self, unique: Stats, slot: Tensor, generator: torch.Generator
+    ) -> Tensor:
+        """:meth:`Component.sample_log_predictive` through :meth:`sample_scorer`: ``x_n``
+        drawn from slot ``slot[n]`` of ``unique`` as :meth:`sample` draws it, scored under
+        every slot: ``[N, U]``."""
+        return self.sample_scorer(unique)(slot, generator)
+
+    def sample_scorer(self, unique: Stats) -> Callable[[Tensor, torch.Generator], Tensor]:
+        """:meth:`Component.sample_scorer`: for ``D ≠ 2`` in float64 (the sentence
+        embedding's pseudo-sentences in the IG) a :class:`StudentTDraws` of the slots, which
+        draws as :meth:`sample` does (to a few ulp) and scores its draws 1.5x (19 740 draws
+        against 46 slots) to 1.9x (2 520) as fast as ``sample`` then ``log_predictive``, the
+        default, which the planar (the paper's position, with its closed form) and float32
+        cases keep."""
+        if self.dim == 2 or unique["n"].dtype != torch.float64:
+            return functools.partial(Component.sample_log_predictive, self, unique)
+        return StudentTDraws.of(self, unique)
+
     def entropy(self, stats: Stats) -> Tensor:
         """Entropy of NIW(m_k, κ_k, V_k, ν_k) per slot, in closed form.
 
@@ -260,6 +287,85 @@ class GaussianPosition(Component):
             - 0.5 * D * torch.log(kappa)
             - 0.5 * e_logdet_precision
         )
+
+
+@dataclass(frozen=True)
+class StudentTDraws:
+    """The planners' pseudo-observations from ``U`` Student-t slots of a
+    :class:`GaussianPosition` (float64, ``D ≠ 2``), each scored under every slot, with what
+    depends on the slots only taken once (:meth:`GaussianPosition.sample_scorer`, once per
+    decision): ``draws(slot [N], generator) -> [N, U]``.
+
+    Attributes:
+        dim: ``D``.
+        df: ``df [U]``; loc: ``m [U, D]``; factors: the Cholesky factors of the scales as
+            rows ``[U, D D]`` (the Student-t predictive, Eq. (x_n)).
+        centre: ``m0 [D]``, about which the quadratic forms are expanded.
+        weights: ``[P, U]``, :func:`quadratic_form_weights` about ``centre`` with ``df``
+            added to the constant, so that ``features(x − m0) @ weights = df + d``.
+        half: ``h = (df + D) / 2`` ``[U]``; constant: ``h log df − log Z`` ``[U]``.
+    """
+
+    dim: int
+    df: Tensor
+    loc: Tensor
+    factors: Tensor
+    centre: Tensor
+    weights: Tensor
+    half: Tensor
+    constant: Tensor
+
+    @classmethod
+    def of(cls, component: GaussianPosition, unique: Stats) -> StudentTDraws:
+        """The terms of the ``U`` one-slot particles ``unique`` (``[U, 1, ...]``)."""
+        df, loc, tril = (t.flatten(0, 1) for t in component.student_t(unique))
+        D = component.dim
+        eye = torch.eye(D, dtype=tril.dtype, device=tril.device).expand_as(tril)
+        inverse = torch.linalg.solve_triangular(tril, eye, upper=False)  # L⁻¹ [U, D, D]
+        centre = component._prior_terms(loc)[0]
+        weights = quadratic_form_weights(inverse, loc - centre)
+        weights[-1] += df
+        half = 0.5 * (df + D)
+        constant = half * df.log() - component._log_normaliser(df, tril)
+        factors = tril.reshape(tril.shape[0], -1).contiguous()  # rows for index_select
+        return cls(D, df, loc, factors, centre, weights, half, constant)
+
+    def __call__(self, slot: Tensor, generator: torch.Generator) -> Tensor:
+        """``log St(x_n | slot u)`` of ``x_n`` drawn from slot ``slot[n]``: ``[N, U]``."""
+        return self.log_density(self.draw(slot, generator))
+
+    def draw(self, slot: Tensor, generator: torch.Generator) -> Tensor:
+        """``x_n ~ St(m_s, L_s L_sᵀ, df_s)``, ``s = slot[n]`` (``[N]``): ``[N, D]``.
+
+        Pyro's ``MultivariateStudentT.rsample`` step by step, under :func:`seeded_from` as
+        :meth:`GaussianPosition.sample` runs it: ``z ~ N(0, I)`` first
+        (:func:`standard_normal`), then ``w ~ χ²(df) = 2 Γ(df / 2)`` (torch's ``Chi2``:
+        ``_standard_gamma(df / 2) / 0.5``, at least the smallest normal float), and
+        ``x = m + L z / √(w / df)``."""
+        df = self.df.index_select(0, slot)  # [N]
+        with seeded_from(generator):
+            z = standard_normal((slot.shape[0], self.dim), dtype=df.dtype, device=df.device)
+            w = torch._standard_gamma(0.5 * df).div_(0.5).clamp_(min=torch.finfo(df.dtype).tiny)
+        y = z * torch.rsqrt(w / df).unsqueeze(-1)
+        factors = self.factors.index_select(0, slot).view(-1, self.dim, self.dim)
+        return self.loc.index_select(0, slot) + (factors @ y.unsqueeze(-1)).squeeze(-1)
+
+    def log_density(self, x: Tensor) -> Tensor:
+        """``log St(x_n | slot u)`` of ``x [N, D]`` under every slot: ``[N, U]``.
+
+        With ``d`` the squared Mahalanobis distance and ``h = (df + D) / 2``,
+
+            log St(x | u) = −h_u log(df_u + d_nu) + (h_u log df_u − log Z_u),
+
+        :meth:`GaussianPosition.log_predictive`'s density with ``log1p(d / df) = log(df +
+        d) − log df``: one product of :func:`quadratic_form_features` with ``weights`` gives
+        ``df_u + d_nu``, then one ``log`` and one ``addcmul`` per element (instead of a clamp,
+        a division, a ``log1p``, a product and a difference). It differs from
+        ``log_predictive`` by rounding: ``ε h log(df + d)``, about 1e-14 absolute at ``df``
+        40 (tests/models/test_student_t_draws.py). ``df + d ≥ df ≥ 1`` less the form's
+        rounding, so no clamp is needed."""
+        shifted = (quadratic_form_features(x - self.centre) @ self.weights).log_()
+        return torch.addcmul(self.constant, shifted, -self.half, out=shifted)
 
 
 def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = None) -> Tensor:
@@ -311,33 +417,48 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
             y = torch.cat([flat, torch.ones_like(flat[:, :1])], 1) @ weights  # L⁻¹ x − L⁻¹ μ
             return y.pow_(2).reshape(*batch, *S, D).sum(-1)
         centre = loc.new_zeros(D) if centre is None else centre.to(loc)  # c [D]
-        shift = (inverse @ (loc - centre).unsqueeze(-1)).squeeze(-1)  # L⁻¹ μ' [*S, D]
-        precision = inverse.mT @ inverse  # Λ [*S, D, D]
-        i, j = torch.triu_indices(D, D, device=tril.device)
-        twice = 2.0 - (i == j).to(tril.dtype)
-        weights = torch.cat(
-            [
-                (precision[..., i, j] * twice).reshape(-1, i.shape[0]).T,
-                (inverse.mT @ shift.unsqueeze(-1)).reshape(-1, D).T * -2.0,  # −2 Λ μ'
-                shift.pow(2).sum(-1).reshape(1, -1),  # ‖L⁻¹ μ'‖²
-            ]
-        )  # [D (D + 1) / 2 + D + 1, prod(S)]
-        flat = flat - centre
-        features = flat.new_empty(flat.shape[0], weights.shape[0])  # filled column by column
-        pairs = i.shape[0]
-        torch.mul(
-            flat.gather(1, i.expand(flat.shape[0], -1)),
-            flat.gather(1, j.expand(flat.shape[0], -1)),
-            out=features[:, :pairs],
-        )
-        features[:, pairs:-1] = flat
-        features[:, -1] = 1.0
+        weights = quadratic_form_weights(inverse, loc - centre)
+        features = quadratic_form_features(flat - centre)
         return (features @ weights).clamp_(min=0.0).reshape(*batch, *S)
     diff = x - loc
     slots = diff.shape[diff.dim() - 1 - (tril.dim() - 2) : -1]  # S'
     columns = diff.reshape(-1, *slots, D).movedim(0, -1)  # [*S', D, prod(B)]
     solved = torch.linalg.solve_triangular(tril.expand(*slots, D, D), columns, upper=False)
     return solved.pow(2).sum(-2).movedim(-1, 0).reshape(diff.shape[:-1])
+
+
+def quadratic_form_weights(inverse: Tensor, loc: Tensor) -> Tensor:
+    """The coefficients of ``(x − μ)ᵀ Λ (x − μ)`` (``Λ = L⁻ᵀ L⁻¹``) in the features of
+    :func:`quadratic_form_features`: ``[Σ_{i≤j} (2 − [i = j]) Λ_ij; −2 Λ μ; ‖L⁻¹ μ‖²]`` for
+    ``inverse = L⁻¹ [*S, D, D]`` and ``loc = μ [*S, D]`` (both about the same centre):
+    ``[D (D + 1) / 2 + D + 1, prod(S)]`` (:func:`mahalanobis`)."""
+    D = inverse.shape[-1]
+    shift = (inverse @ loc.unsqueeze(-1)).squeeze(-1)  # L⁻¹ μ [*S, D]
+    precision = inverse.mT @ inverse  # Λ [*S, D, D]
+    i, j = torch.triu_indices(D, D, device=inverse.device)
+    twice = 2.0 - (i == j).to(inverse.dtype)
+    return torch.cat(
+        [
+            (precision[..., i, j] * twice).reshape(-1, i.shape[0]).T,
+            (inverse.mT @ shift.unsqueeze(-1)).reshape(-1, D).T * -2.0,  # −2 Λ μ
+            shift.pow(2).sum(-1).reshape(1, -1),  # ‖L⁻¹ μ‖²
+        ]
+    )
+
+
+def quadratic_form_features(x: Tensor) -> Tensor:
+    """``[x_i x_j (i ≤ j, row-major), x, 1]`` of ``x [N, D]``: ``[N, D (D + 1) / 2 + D + 1]``,
+    filled a row of the upper triangle at a time (``x_i · x_{i:}``)."""
+    N, D = x.shape
+    pairs = D * (D + 1) // 2
+    features = x.new_empty(N, pairs + D + 1)
+    column = 0
+    for i in range(D):
+        torch.mul(x[:, i : i + 1], x[:, i:], out=features[:, column : column + D - i])
+        column += D - i
+    features[:, pairs:-1] = x
+    features[:, -1] = 1.0
+    return features
 
 
 def cholesky(matrix: Tensor) -> Tensor:

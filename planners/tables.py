@@ -34,9 +34,10 @@ The units. Every latent pair ``(l, k)`` is one ``(m, o)``: the unit ``m`` and th
 
 from __future__ import annotations
 
+import functools
 import math
 from abc import ABC, abstractmethod
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import ClassVar
 
@@ -474,6 +475,12 @@ class PseudoObservationTables:
             values[c.name] = x.reshape(*units.shape, *x.shape[2:])
         return values, units
 
+    @functools.cached_property
+    def _scorers(self) -> dict[str, Callable[[Tensor, torch.Generator], Tensor]]:
+        """Each sampled component's ``sample_scorer`` of its distinct slots, made on the
+        first :meth:`sample_log_likelihood` and shared by every chunk of the decision."""
+        return {c.name: c.sample_scorer(self.slots[c.name].unique) for c in self.sampled}
+
     def sample_log_likelihood(
         self, logits: Tensor, rows: Tensor | None, num: int, generator: torch.Generator
     ) -> Tensor:
@@ -484,9 +491,7 @@ class PseudoObservationTables:
         itself): ``[A, num, R_b, U]``."""
         units, distinct = self._draw_units(logits, rows, num, generator)
         per_component = {
-            c.name: c.sample_log_predictive(
-                self.slots[c.name].unique, self.component_slots(distinct, c), generator
-            )
+            c.name: self._scorers[c.name](self.component_slots(distinct, c), generator)
             for c in self.sampled
         }
         return self.unit_sum(per_component, distinct.shape[0]).reshape(*units.shape, self.U)

@@ -30,6 +30,7 @@ from planner_reference import (
 )
 
 from spcoae_torch.models.base import Component
+from spcoae_torch.models.gaussian_position import GaussianPosition
 from spcoae_torch.planners.base import validate
 from spcoae_torch.planners.information_gain import FORMS, IGProblem, InformationGain
 
@@ -90,6 +91,34 @@ def test_the_words_scored_from_their_draws_give_the_default_path_s_values(
     own = utilities(model, particles, planner)
     monkeypatch.setattr(
         words, "sample_log_predictive", partial(Component.sample_log_predictive, words)
+    )
+    default = utilities(model, particles, planner)
+    torch.testing.assert_close(own, default, rtol=1e-12, atol=1e-12)
+    assert not torch.equal(own, utilities(model, particles, planner, seed=4))
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_a_gaussian_modality_scored_under_every_slot_at_once_gives_the_default_path_s_values(
+    form, monkeypatch
+):
+    """:class:`ComponentSampler` with a sampled 3-D Gaussian modality on ``C`` (the sentence
+    embedding's kind) through its :class:`StudentTDraws` scorer (the draws' terms once per
+    decision, the fused density) gives the values of the default path (``sample`` then
+    ``log_predictive``) from the same seed, to rounding."""
+    features = GaussianPosition(
+        m0=(0.0, 0.5, -0.5), kappa0=1.0, V0=torch.eye(3) * 6.0, nu0=8.0,
+        name="features", attach="C",
+    )  # fmt: skip
+    model = tiny_model(L=2, K=3, extra=[features])
+    said = [[0.0, 1.0, 0.0], [2.0, 0.0, 1.0], [0.3, 0.8, 0.0], [-1.0, -1.0, 0.5], [1.8, 0.2, 1.0]]
+    observations = [{**o, "features": f} for o, f in zip(OBSERVATIONS, said, strict=True)]
+    particles = filtered_state(model, observations, R, seed=5)
+    planner = InformationGain(form, 4, max_elements=200)  # chunked: several calls a decision
+    own = utilities(model, particles, planner)
+    monkeypatch.setattr(
+        features,
+        "sample_scorer",
+        lambda unique: partial(Component.sample_log_predictive, features, unique),
     )
     default = utilities(model, particles, planner)
     torch.testing.assert_close(own, default, rtol=1e-12, atol=1e-12)
