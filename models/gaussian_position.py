@@ -255,13 +255,24 @@ class GaussianPosition(Component):
     def sample_scorer(self, unique: Stats) -> Callable[[Tensor, torch.Generator], Tensor]:
         """:meth:`Component.sample_scorer`: for ``D ≠ 2`` in float64 (the sentence
         embedding's pseudo-sentences in the IG) a :class:`StudentTDraws` of the slots, which
-        draws as :meth:`sample` does (to a few ulp) and scores its draws 1.5x (19 740 draws
-        against 46 slots) to 1.9x (2 520) as fast as ``sample`` then ``log_predictive``, the
+        draws what :meth:`sample` draws (to a few ulp) and scores its draws 1.5x (19 740 draws
+        against 46 slots) to 1.6x (2 520) as fast as ``sample`` then ``log_predictive``, the
         default, which the planar (the paper's position, with its closed form) and float32
         cases keep."""
-        if self.dim == 2 or unique["n"].dtype != torch.float64:
+        if self.dim == 2 or unique["n"].dtype != torch.float64 or not self._draws_are_student_t():
             return functools.partial(Component.sample_log_predictive, self, unique)
         return StudentTDraws.of(self, unique)
+
+    def _draws_are_student_t(self) -> bool:
+        """Whether :class:`StudentTDraws` scores this class's pseudo-observations as its own
+        ``sample`` then ``log_predictive`` would: GaussianPosition's own methods (a subclass
+        that changes either keeps the default path unless it says so, as
+        :class:`~spcoae_torch.models.sentence_embedding.SentenceEmbedding` does)."""
+        cls = type(self)
+        return (
+            cls.sample is GaussianPosition.sample
+            and cls.log_predictive is GaussianPosition.log_predictive
+        )
 
     def entropy(self, stats: Stats) -> Tensor:
         """Entropy of NIW(m_k, κ_k, V_k, ν_k) per slot, in closed form.
@@ -289,7 +300,7 @@ class GaussianPosition(Component):
         )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class StudentTDraws:
     """The planners' pseudo-observations from ``U`` Student-t slots of a
     :class:`GaussianPosition` (float64, ``D ≠ 2``), each scored under every slot, with what
@@ -320,10 +331,8 @@ class StudentTDraws:
         """The terms of the ``U`` one-slot particles ``unique`` (``[U, 1, ...]``)."""
         df, loc, tril = (t.flatten(0, 1) for t in component.student_t(unique))
         D = component.dim
-        eye = torch.eye(D, dtype=tril.dtype, device=tril.device).expand_as(tril)
-        inverse = torch.linalg.solve_triangular(tril, eye, upper=False)  # L⁻¹ [U, D, D]
         centre = component._prior_terms(loc)[0]
-        weights = quadratic_form_weights(inverse, loc - centre)
+        weights = quadratic_form_weights(triangular_inverse(tril), loc - centre)
         weights[-1] += df
         half = 0.5 * (df + D)
         constant = half * df.log() - component._log_normaliser(df, tril)
@@ -338,10 +347,11 @@ class StudentTDraws:
         """``x_n ~ St(m_s, L_s L_sᵀ, df_s)``, ``s = slot[n]`` (``[N]``): ``[N, D]``.
 
         Pyro's ``MultivariateStudentT.rsample`` step by step, under :func:`seeded_from` as
-        :meth:`GaussianPosition.sample` runs it: ``z ~ N(0, I)`` first
-        (:func:`standard_normal`), then ``w ~ χ²(df) = 2 Γ(df / 2)`` (torch's ``Chi2``:
-        ``_standard_gamma(df / 2) / 0.5``, at least the smallest normal float), and
-        ``x = m + L z / √(w / df)``."""
+        :meth:`GaussianPosition.sample` runs it, so the same draws: ``z ~ N(0, I)`` first
+        (:func:`standard_normal`: ``normal_``'s values to a few ulp), then ``w ~ χ²(df) = 2
+        Γ(df / 2)`` (torch's ``Chi2``: ``_standard_gamma(df / 2) / 0.5``, at least the
+        smallest normal float), and ``x = m + L z / √(w / df)`` (the factors gathered as rows
+        of a decision's table, not rebuilt per call)."""
         df = self.df.index_select(0, slot)  # [N]
         with seeded_from(generator):
             z = standard_normal((slot.shape[0], self.dim), dtype=df.dtype, device=df.device)
@@ -359,12 +369,13 @@ class StudentTDraws:
 
         :meth:`GaussianPosition.log_predictive`'s density with ``log1p(d / df) = log(df +
         d) − log df``: one product of :func:`quadratic_form_features` with ``weights`` gives
-        ``df_u + d_nu``, then one ``log`` and one ``addcmul`` per element (instead of a clamp,
-        a division, a ``log1p``, a product and a difference). It differs from
+        ``df_u + d_nu``, then one ``maximum``, one ``log`` and one ``addcmul`` per element
+        (instead of a clamp, a division, a ``log1p``, a product and a difference). It differs from
         ``log_predictive`` by rounding: ``ε h log(df + d)``, about 1e-14 absolute at ``df``
-        40 (tests/models/test_student_t_draws.py). ``df + d ≥ df ≥ 1`` less the form's
-        rounding, so no clamp is needed."""
-        shifted = (quadratic_form_features(x - self.centre) @ self.weights).log_()
+        40 (tests/models/test_student_t_draws.py). ``df + d`` is held at ``df`` or more (``d ≥
+        0``, which the expanded form's rounding can break: :func:`mahalanobis` clamps too)."""
+        shifted = quadratic_form_features(x - self.centre) @ self.weights  # df + d [N, U]
+        torch.maximum(shifted, self.df, out=shifted).log_()
         return torch.addcmul(self.constant, shifted, -self.half, out=shifted)
 
 
@@ -407,8 +418,7 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
     D, S = tril.shape[-1], tril.shape[:-2]
     x_slots = x.shape[x.dim() - 1 - len(S) : -1]
     if x.dim() > len(S) and all(d == 1 for d in x_slots):
-        eye = torch.eye(D, dtype=tril.dtype, device=tril.device).expand_as(tril)
-        inverse = torch.linalg.solve_triangular(tril, eye, upper=False)  # L⁻¹ [*S, D, D]
+        inverse = triangular_inverse(tril)  # L⁻¹ [*S, D, D]
         batch = x.shape[: x.dim() - 1 - len(S)]
         flat = x.reshape(-1, D)
         if tril.dtype != torch.float64:
@@ -425,6 +435,12 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
     columns = diff.reshape(-1, *slots, D).movedim(0, -1)  # [*S', D, prod(B)]
     solved = torch.linalg.solve_triangular(tril.expand(*slots, D, D), columns, upper=False)
     return solved.pow(2).sum(-2).movedim(-1, 0).reshape(diff.shape[:-1])
+
+
+def triangular_inverse(tril: Tensor) -> Tensor:
+    """``L⁻¹`` of lower-triangular ``tril [.., D, D]`` (one batched triangular solve)."""
+    eye = torch.eye(tril.shape[-1], dtype=tril.dtype, device=tril.device).expand_as(tril)
+    return torch.linalg.solve_triangular(tril, eye, upper=False)
 
 
 def quadratic_form_weights(inverse: Tensor, loc: Tensor) -> Tensor:

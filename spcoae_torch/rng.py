@@ -53,18 +53,23 @@ def seeded_from(generator: torch.Generator) -> Iterator[None]:
 def standard_normal(shape: tuple[int, ...], *, dtype: torch.dtype, device: torch.device) -> Tensor:
     """Standard normal draws ``[*shape]`` from torch's global RNG: the values of
     ``torch.empty(shape).normal_()`` to a few ulp, from the same uniforms (the generator is
-    left where ``normal_`` leaves it), about 2.5x faster in float64 on the CPU.
+    left where ``normal_`` leaves it), faster in float64 on the CPU: on this project's
+    machine 1.5x at one thread and 2x at two for 157 920 values (the sentence embedding's
+    19 740 pseudo-sentences of 8), 1.2x for 20 160 (medians of 40, alternating with
+    ``normal_`` in one process, the freed memory retained as the command line does).
 
-    torch's CPU ``normal_`` (torch 2.2 to 2.13, ``normal_fill``; a contiguous tensor of at
-    least 16 values) fills the tensor with uniforms ``u ∈ [0, 1)`` and turns each block of 16
-    into normals by Box-Muller, pairing value ``j`` with ``j + 8`` (``j < 8``),
+    torch's CPU ``normal_`` (``normal_fill`` in torch 2.13's
+    ATen/native/cpu/DistributionTemplates.h; a contiguous tensor of at least 16 values; if a
+    torch of the project's pinned range draws otherwise, tests/test_rng_normal.py fails) fills
+    the tensor with uniforms ``u ∈ [0, 1)`` and turns each block of 16 into normals by
+    Box-Muller, pairing value ``j`` with ``j + 8`` (``j < 8``),
 
         z_j = √(−2 log(1 − u_j)) cos(2π u_{j+8}),   z_{j+8} = √(−2 log(1 − u_j)) sin(2π u_{j+8}),
 
     and, when 16 does not divide the size, draws 16 more uniforms for the last 16 values.
-    Its ``log``, ``cos`` and ``sin`` are scalar calls: 23 ns a value in float64 on this
-    project's machine against 6 ns for the uniforms. Here the same transform is tensor
-    operations (vectorised), so only the functions' last-bit rounding differs
+    Its ``log``, ``cos`` and ``sin`` are scalar calls, about 20 ns a value in float64 here
+    against 6 ns for the uniforms. Here the same transform is tensor operations (vectorised,
+    and split over the threads), so only the functions' last-bit rounding differs
     (tests/test_rng_normal.py). Elsewhere (another dtype or device, fewer than 16 values)
     it is ``normal_`` itself. Call it where ``normal_`` would draw from the global RNG (under
     :func:`seeded_from`).

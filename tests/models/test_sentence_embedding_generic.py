@@ -30,6 +30,8 @@ from test_components import (  # noqa: E402, F401 - the generic tests, run on th
 )
 
 from spcoae_torch.language.sentences import SentenceCorpus  # noqa: E402
+from spcoae_torch.models.base import Component  # noqa: E402
+from spcoae_torch.models.gaussian_position import StudentTDraws  # noqa: E402
 from spcoae_torch.models.sentence_embedding import SentenceEmbedding  # noqa: E402
 
 F64 = torch.float64
@@ -80,3 +82,21 @@ CASE = Case(
 @pytest.fixture
 def case() -> Case:
     return CASE
+
+
+def test_the_planners_pseudo_sentences_at_d_8_are_scored_as_the_default_path():
+    """At the default ``D = 8`` the IG's pseudo-sentences go through
+    :class:`StudentTDraws` (the Gaussian's draws and scores of ``z``; drawn sentences are
+    heard): the same scores as ``sample`` then ``log_predictive`` from the same seed, to
+    rounding (the generic test above runs at ``D = 2``, which keeps the default)."""
+    c = SentenceEmbedding(SENTENCES, 8)
+    stats = c.init_stats(1, 3, device=torch.device("cpu"), dtype=F64)
+    for n, sentence in enumerate(CASE.observations):  # slot 2 stays empty (the prior)
+        x = c.encode(sentence, device=torch.device("cpu"), dtype=F64)
+        stats = c.update(stats, x.unsqueeze(0), torch.tensor([n % 2]))
+    unique = {key: t.transpose(0, 1) for key, t in stats.items()}  # 3 one-slot particles
+    assert isinstance(c.sample_scorer(unique), StudentTDraws)
+    slot = torch.arange(3).repeat(40)
+    got = c.sample_log_predictive(unique, slot, torch.Generator().manual_seed(5))
+    want = Component.sample_log_predictive(c, unique, slot, torch.Generator().manual_seed(5))
+    torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)

@@ -15,6 +15,8 @@ Three references, each independent of the fused code:
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -96,3 +98,34 @@ def test_the_planar_and_float32_cases_keep_the_default_path():
     c, stats3, _ = learned(3)
     single = {key: t.float() for key, t in one_slot_particles(stats3).items()}
     assert not isinstance(c.sample_scorer(single), StudentTDraws)
+
+
+def test_a_subclass_that_changes_sample_or_log_predictive_keeps_the_default_path():
+    class Shifted(GaussianPosition):
+        def sample(self, stats, slot, generator):
+            return super().sample(stats, slot, generator) + 1.0
+
+    class Tempered(GaussianPosition):
+        def log_predictive(self, stats, x):
+            return 0.5 * super().log_predictive(stats, x)
+
+    c, stats_, _ = learned(3)
+    unique = one_slot_particles(stats_)
+    for cls in (Shifted, Tempered):
+        other = cls(m0=c.m0.tolist(), kappa0=c.kappa0, V0=c.V0.tolist(), nu0=c.nu0)
+        assert not isinstance(other.sample_scorer(unique), StudentTDraws)
+    assert isinstance(c.sample_scorer(unique), StudentTDraws)
+
+
+def test_a_distance_rounded_below_zero_scores_as_zero():
+    """``df + d`` is held at ``df`` (``d ≥ 0``, as :func:`mahalanobis` clamps): with the
+    form's constant lowered by 1e-3 (a rounding error far larger than float64's), a value at
+    its slot's mean scores ``−log Z``, the density at ``d = 0``."""
+    c, stats_, _ = learned(3)
+    scorer = c.sample_scorer(one_slot_particles(stats_))
+    weights = scorer.weights.clone()
+    weights[-1] -= 1e-3
+    lowered = dataclasses.replace(scorer, weights=weights)
+    got = lowered.log_density(scorer.loc).diagonal()  # each slot's mean under its own slot
+    at_zero = scorer.constant - scorer.half * scorer.df.log()  # −log Z
+    torch.testing.assert_close(got, at_zero, rtol=0, atol=1e-9)
