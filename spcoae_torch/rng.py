@@ -18,6 +18,8 @@ in two stages (the filter's concept, then its position distribution).
 each category (a chain of binomials), for an estimator that depends on the draws only
 through those counts. :func:`stacked_inverse_cdf` is the bag of words' search over many rows'
 CDFs at once (its own definition, kept to the bit), most of it read from a guide table.
+:func:`standard_normal` is ``normal_``'s draws (to a few ulp, the same stream) with torch's CPU
+Box-Muller as tensor operations: the planners' Student-t pseudo-observations.
 """
 
 from __future__ import annotations
