@@ -265,14 +265,17 @@ class GaussianPosition(Component):
 
     def _draws_are_student_t(self) -> bool:
         """Whether :class:`StudentTDraws` scores this class's pseudo-observations as its own
-        ``sample`` then ``log_predictive`` would: GaussianPosition's own methods (a subclass
-        that changes either keeps the default path unless it says so, as
-        :class:`~spcoae_torch.models.sentence_embedding.SentenceEmbedding` does)."""
-        cls = type(self)
-        return (
-            cls.sample is GaussianPosition.sample
-            and cls.log_predictive is GaussianPosition.log_predictive
-        )
+        ``sample`` then ``log_predictive`` would: they are those of
+        :meth:`_student_t_events` (a subclass that changes either keeps the default path
+        unless it names itself there)."""
+        cls, owner = type(self), self._student_t_events()
+        return cls.sample is owner.sample and cls.log_predictive is owner.log_predictive
+
+    @classmethod
+    def _student_t_events(cls) -> type[GaussianPosition]:
+        """The class whose ``sample`` and ``log_predictive`` :class:`StudentTDraws`
+        reproduces: GaussianPosition's own."""
+        return GaussianPosition
 
     def entropy(self, stats: Stats) -> Tensor:
         """Entropy of NIW(m_k, κ_k, V_k, ν_k) per slot, in closed form.
@@ -308,7 +311,6 @@ class StudentTDraws:
     decision): ``draws(slot [N], generator) -> [N, U]``.
 
     Attributes:
-        dim: ``D``.
         df: ``df [U]``; loc: ``m [U, D]``; factors: the Cholesky factors of the scales as
             rows ``[U, D D]`` (the Student-t predictive, Eq. (x_n)).
         centre: ``m0 [D]``, about which the quadratic forms are expanded.
@@ -317,7 +319,6 @@ class StudentTDraws:
         half: ``h = (df + D) / 2`` ``[U]``; constant: ``h log df − log Z`` ``[U]``.
     """
 
-    dim: int
     df: Tensor
     loc: Tensor
     factors: Tensor
@@ -337,7 +338,12 @@ class StudentTDraws:
         half = 0.5 * (df + D)
         constant = half * df.log() - component._log_normaliser(df, tril)
         factors = tril.reshape(tril.shape[0], -1).contiguous()  # rows for index_select
-        return cls(D, df, loc, factors, centre, weights, half, constant)
+        return cls(df, loc, factors, centre, weights, half, constant)
+
+    @property
+    def dim(self) -> int:
+        """``D``."""
+        return self.loc.shape[-1]
 
     def __call__(self, slot: Tensor, generator: torch.Generator) -> Tensor:
         """``log St(x_n | slot u)`` of ``x_n`` drawn from slot ``slot[n]``: ``[N, U]``."""

@@ -218,16 +218,13 @@ class SentenceEmbedding(GaussianPosition):
         z = super().sample(stats, slot, generator)
         return torch.cat([z, torch.ones_like(z[..., :1])], -1)
 
-    def _draws_are_student_t(self) -> bool:
+    @classmethod
+    def _student_t_events(cls) -> type[GaussianPosition]:
         """The planners' pseudo-sentences are heard (flag 1, :meth:`sample`), so
         :meth:`log_predictive`'s factor is 1 and their scores are the Gaussian's of ``z``:
-        :class:`~spcoae_torch.models.gaussian_position.StudentTDraws` scores them (unless a
-        subclass changes these methods again)."""
-        cls = type(self)
-        return (
-            cls.sample is SentenceEmbedding.sample
-            and cls.log_predictive is SentenceEmbedding.log_predictive
-        )
+        :class:`~spcoae_torch.models.gaussian_position.StudentTDraws` reproduces this class's
+        ``sample`` and ``log_predictive``."""
+        return SentenceEmbedding
 
     # -- non-particle state -------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:

@@ -539,7 +539,7 @@ class EPIGProblem:
                 continue
             slots = self.tables.slots[c.name]
             x, at = self.inputs.candidates[c.name], self.targets[c.name]
-            size = self.T * x.shape[0] * next(iter(slots.unique.values())).shape[0]
+            size = self.T * x.shape[0] * slots.count
             if c.name not in self._changes and size <= self.planner.max_elements:
                 self._changes[c.name] = _updated_log_predictive(c, slots.unique, x, at)
             if c.name in self._changes:
