@@ -17,13 +17,14 @@ online as new words arrive unless a fixed one is given; an empty bag is a valid 
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Mapping, Sequence
+import functools
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, Literal
 
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot
+from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot, select_columns
 from spcoae_torch.rng import stacked_inverse_cdf
 
 Predictive = Literal["paper", "polya"]
@@ -277,16 +278,30 @@ class BagOfWords(Component):
         :meth:`sample` draws (the same, from the same generator), each bag scored as
         ``Σ_{k < |S|} log W_{u w_k}`` (the plug-in product of Eq. S_n, ``log W_ug = log(t_ug +
         β) − log(t_u + G β)``, Appendix A.4) by gathering rows of the ``[G, U]`` table, with no
-        ``[N, G]`` counts nor their dense product. Equal to :meth:`sample` then
-        :meth:`log_predictive` to rounding (the order of the sum). The Pólya predictive, and a
-        vocabulary still empty, take the default."""
+        ``[N, G]`` counts nor their dense product (:meth:`sample_scorer`). Equal to
+        :meth:`sample` then :meth:`log_predictive` to rounding (the order of the sum). The
+        Pólya predictive, and a vocabulary still empty, take the default."""
+        return self.sample_scorer(unique)(slot, generator)
+
+    def sample_scorer(
+        self, unique: Stats, columns: Tensor | None = None
+    ) -> Callable[[Tensor, torch.Generator], Tensor]:
+        """:meth:`Component.sample_scorer`: for the paper's predictive the table ``log W``
+        taken once, with its columns ``[G, C]`` already those of ``columns`` (so the bags'
+        sums come out at the columns, with no gather); the default otherwise."""
         counts = self._pad(unique["counts"])[:, 0]  # [U, G]
         if self.predictive != "paper" or counts.shape[-1] == 0:
-            return super().sample_log_predictive(unique, slot, generator)
+            default = functools.partial(Component.sample_log_predictive, self, unique)
+            return select_columns(default, columns)
         a = counts + self.beta  # [U, G]
-        words, spoken = self._draw_words(a, slot, generator)
         log_w = a.log() - self._log_normaliser(counts.sum(-1)).unsqueeze(-1)
-        return _sum_of_rows(log_w.T, torch.where(spoken, words, counts.shape[-1]))
+        table = (log_w if columns is None else log_w.index_select(0, columns)).T  # [G, C]
+
+        def scored(slot: Tensor, generator: torch.Generator) -> Tensor:
+            words, spoken = self._draw_words(a, slot, generator)
+            return _sum_of_rows(table, torch.where(spoken, words, counts.shape[-1]))
+
+        return scored
 
     def entropy(self, stats: Stats) -> Tensor:
         """Entropy of Dir(t_l + β) over the current vocabulary, per slot ``[.., R, L]``.

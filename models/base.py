@@ -142,13 +142,19 @@ class Component(ABC):
         x = self.sample(drawing, slot.unsqueeze(-1), generator)  # [N, 1, *event]
         return self.log_predictive(unique, x)[..., 0]
 
-    def sample_scorer(self, unique: Stats) -> Callable[[Tensor, torch.Generator], Tensor]:
+    def sample_scorer(
+        self, unique: Stats, columns: Tensor | None = None
+    ) -> Callable[[Tensor, torch.Generator], Tensor]:
         """:meth:`sample_log_predictive` on the distinct slots ``unique`` for many calls (a
         planner's decision draws in chunks): ``scorer(slot, generator)`` is
-        ``sample_log_predictive(unique, slot, generator)``. The default binds ``unique``; a
-        component may compute once what depends on the slots only (the Gaussian's factors
-        and quadratic forms, :class:`~spcoae_torch.models.gaussian_position.StudentTDraws`)."""
-        return functools.partial(self.sample_log_predictive, unique)
+        ``sample_log_predictive(unique, slot, generator)[:, columns]``, ``[N, C]`` for
+        ``columns [C]`` (long, rows of ``unique``, repeats allowed: a planner's distinct units,
+        several of which may share this component's slot; ``None``: every slot, ``[N, U]``).
+        The default binds ``unique`` and gathers the columns (:func:`select_columns`); a
+        component may compute once what depends on the slots only and score at the columns
+        directly (the Gaussian's factors and quadratic forms,
+        :class:`~spcoae_torch.models.gaussian_position.StudentTDraws`)."""
+        return select_columns(functools.partial(self.sample_log_predictive, unique), columns)
 
     @abstractmethod
     def entropy(self, stats: Stats) -> Tensor:
@@ -246,6 +252,21 @@ def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:
         _, inverse = torch.unique(keys, dim=0, return_inverse=True)
         first = first_rows(inverse)
     return inverse, first
+
+
+def select_columns(
+    scorer: Callable[[Tensor, torch.Generator], Tensor], columns: Tensor | None
+) -> Callable[[Tensor, torch.Generator], Tensor]:
+    """``scorer``'s scores ``[N, U]`` at ``columns [C]`` (long, in ``[0, U)``): a scorer of
+    ``[N, C]`` (``scorer`` itself when ``columns`` is ``None``)."""
+    if columns is None:
+        return scorer
+
+    def scored(slot: Tensor, generator: torch.Generator) -> Tensor:
+        scores = scorer(slot, generator)
+        return scores.gather(1, columns.expand(scores.shape[0], -1))
+
+    return scored
 
 
 def first_rows(inverse: Tensor) -> Tensor:

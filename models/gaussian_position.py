@@ -26,7 +26,7 @@ import pyro.distributions as dist
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot
+from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot, select_columns
 from spcoae_torch.rng import seeded_from, standard_normal
 
 
@@ -252,16 +252,19 @@ class GaussianPosition(Component):
         every slot: ``[N, U]``."""
         return self.sample_scorer(unique)(slot, generator)
 
-    def sample_scorer(self, unique: Stats) -> Callable[[Tensor, torch.Generator], Tensor]:
+    def sample_scorer(
+        self, unique: Stats, columns: Tensor | None = None
+    ) -> Callable[[Tensor, torch.Generator], Tensor]:
         """:meth:`Component.sample_scorer`: for ``D ≠ 2`` in float64 (the sentence
         embedding's pseudo-sentences in the IG) a :class:`StudentTDraws` of the slots, which
         draws what :meth:`sample` draws (to a few ulp) and scores its draws 1.5x (19 740 draws
-        against 46 slots) to 1.6x (2 520) as fast as ``sample`` then ``log_predictive``, the
-        default, which the planar (the paper's position, with its closed form) and float32
-        cases keep."""
+        against 46 slots) to 1.6x (2 520) as fast as ``sample`` then ``log_predictive``, at
+        the ``columns`` directly; the default, which the planar (the paper's position, with its
+        closed form) and float32 cases keep, gathers them."""
         if self.dim == 2 or unique["n"].dtype != torch.float64 or not self._draws_are_student_t():
-            return functools.partial(Component.sample_log_predictive, self, unique)
-        return StudentTDraws.of(self, unique)
+            default = functools.partial(Component.sample_log_predictive, self, unique)
+            return select_columns(default, columns)
+        return StudentTDraws.of(self, unique, columns)
 
     def _draws_are_student_t(self) -> bool:
         """Whether :class:`StudentTDraws` scores this class's pseudo-observations as its own
@@ -310,26 +313,35 @@ class StudentTDraws:
     depends on the slots only taken once (:meth:`GaussianPosition.sample_scorer`, once per
     decision): ``draws(slot [N], generator) -> [N, U]``.
 
+    The draws come from the ``U`` slots; the scores are at ``C`` columns, each a slot
+    (``columns`` of :meth:`of`: a planner's distinct units, which may share a slot), so that
+    the planner adds them to its other modalities' with no gather.
+
     Attributes:
         df: ``df [U]``; loc: ``m [U, D]``; factors: the Cholesky factors of the scales as
             rows ``[U, D D]`` (the Student-t predictive, Eq. (x_n)).
         centre: ``m0 [D]``, about which the quadratic forms are expanded.
-        weights: ``[P, U]``, :func:`quadratic_form_weights` about ``centre`` with ``df``
+        floor: ``df [C]`` of each column's slot.
+        weights: ``[P, C]``, :func:`quadratic_form_weights` about ``centre`` with ``df``
             added to the constant, so that ``features(x − m0) @ weights = df + d``.
-        half: ``h = (df + D) / 2`` ``[U]``; constant: ``h log df − log Z`` ``[U]``.
+        half: ``h = (df + D) / 2`` ``[C]``; constant: ``h log df − log Z`` ``[C]``.
     """
 
     df: Tensor
     loc: Tensor
     factors: Tensor
     centre: Tensor
+    floor: Tensor
     weights: Tensor
     half: Tensor
     constant: Tensor
 
     @classmethod
-    def of(cls, component: GaussianPosition, unique: Stats) -> StudentTDraws:
-        """The terms of the ``U`` one-slot particles ``unique`` (``[U, 1, ...]``)."""
+    def of(
+        cls, component: GaussianPosition, unique: Stats, columns: Tensor | None = None
+    ) -> StudentTDraws:
+        """The terms of the ``U`` one-slot particles ``unique`` (``[U, 1, ...]``), scored at
+        ``columns [C]`` (rows of ``unique``; ``None``: every one, in order)."""
         df, loc, tril = (t.flatten(0, 1) for t in component.student_t(unique))
         D = component.dim
         centre = component._prior_terms(loc)[0]
@@ -338,7 +350,11 @@ class StudentTDraws:
         half = 0.5 * (df + D)
         constant = half * df.log() - component._log_normaliser(df, tril)
         factors = tril.reshape(tril.shape[0], -1).contiguous()  # rows for index_select
-        return cls(df, loc, factors, centre, weights, half, constant)
+        floor = df
+        if columns is not None:
+            weights = weights.index_select(1, columns)
+            floor, half, constant = (t.index_select(0, columns) for t in (df, half, constant))
+        return cls(df, loc, factors, centre, floor, weights, half, constant)
 
     @property
     def dim(self) -> int:
@@ -346,7 +362,8 @@ class StudentTDraws:
         return self.loc.shape[-1]
 
     def __call__(self, slot: Tensor, generator: torch.Generator) -> Tensor:
-        """``log St(x_n | slot u)`` of ``x_n`` drawn from slot ``slot[n]``: ``[N, U]``."""
+        """``log St(x_n | slot u)`` of ``x_n`` drawn from slot ``slot[n]``, at every column:
+        ``[N, C]``."""
         return self.log_density(self.draw(slot, generator))
 
     def draw(self, slot: Tensor, generator: torch.Generator) -> Tensor:
@@ -367,7 +384,7 @@ class StudentTDraws:
         return self.loc.index_select(0, slot) + (factors @ y.unsqueeze(-1)).squeeze(-1)
 
     def log_density(self, x: Tensor) -> Tensor:
-        """``log St(x_n | slot u)`` of ``x [N, D]`` under every slot: ``[N, U]``.
+        """``log St(x_n | slot u)`` of ``x [N, D]`` at every column's slot ``u``: ``[N, C]``.
 
         With ``d`` the squared Mahalanobis distance and ``h = (df + D) / 2``,
 
@@ -381,7 +398,7 @@ class StudentTDraws:
         40 (tests/models/test_student_t_draws.py). ``df + d`` is held at ``df`` or more (``d ≥
         0``, which the expanded form's rounding can break: :func:`mahalanobis` clamps too)."""
         shifted = quadratic_form_features(x - self.centre) @ self.weights  # df + d [N, U]
-        torch.maximum(shifted, self.df, out=shifted).log_()
+        torch.maximum(shifted, self.floor, out=shifted).log_()
         return torch.addcmul(self.constant, shifted, -self.half, out=shifted)
 
 

@@ -391,12 +391,20 @@ class PseudoObservationTables:
     def unit_sum(self, per_component: dict[str, Tensor], size: int) -> Tensor:
         """Σ over the sampled components of ``per_component[name] [N, U_c]``, per unit:
         ``[N, U]`` (zeros when nothing is sampled)."""
-        total = None
+        terms = []
         for c in self.sampled:
             t = per_component[c.name]
             index = self.unit_slot[c.name]
             if index is not None:  # (a gather of the expanded index: 3x advanced indexing)
                 t = t.gather(1, index.expand(t.shape[0], -1))
+            terms.append(t)
+        return self._total(terms, size)
+
+    def _total(self, terms: list[Tensor], size: int) -> Tensor:
+        """The sum of the components' ``terms [N, U]`` in the sampled components' order
+        (zeros ``[size, U]`` when nothing is sampled)."""
+        total = None
+        for t in terms:
             total = t if total is None else total + t
         if total is None:
             return torch.zeros(size, self.U, device=self.device, dtype=self.dtype)
@@ -477,9 +485,13 @@ class PseudoObservationTables:
 
     @functools.cached_property
     def _scorers(self) -> dict[str, Callable[[Tensor, torch.Generator], Tensor]]:
-        """Each sampled component's ``sample_scorer`` of its distinct slots, made on the
-        first :meth:`sample_log_likelihood` and shared by every chunk of the decision."""
-        return {c.name: c.sample_scorer(self.slots[c.name].unique) for c in self.sampled}
+        """Each sampled component's ``sample_scorer`` of its distinct slots at the distinct
+        units (its slot in each, ``unit_slot``), made on the first
+        :meth:`sample_log_likelihood` and shared by every chunk of the decision."""
+        return {
+            c.name: c.sample_scorer(self.slots[c.name].unique, self.unit_slot[c.name])
+            for c in self.sampled
+        }
 
     def sample_log_likelihood(
         self, logits: Tensor, rows: Tensor | None, num: int, generator: torch.Generator
@@ -490,11 +502,11 @@ class PseudoObservationTables:
         ``sample_log_predictive`` (no dense events where a component scores its draws
         itself): ``[A, num, R_b, U]``."""
         units, distinct = self._draw_units(logits, rows, num, generator)
-        per_component = {
-            c.name: self._scorers[c.name](self.component_slots(distinct, c), generator)
+        terms = [
+            self._scorers[c.name](self.component_slots(distinct, c), generator)  # [N, U]
             for c in self.sampled
-        }
-        return self.unit_sum(per_component, distinct.shape[0]).reshape(*units.shape, self.U)
+        ]
+        return self._total(terms, distinct.shape[0]).reshape(*units.shape, self.U)
 
     @property
     def event_numel(self) -> int:

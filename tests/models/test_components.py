@@ -269,3 +269,24 @@ def test_sample_log_predictive_scores_the_draws_of_sample(case):
     assert torch.equal(drawn.get_state(), sampled.get_state())
     assert got.shape == (slot.shape[0], S)
     torch.testing.assert_close(got, c.log_predictive(unique, x)[..., 0], rtol=1e-12, atol=1e-12)
+
+
+def test_sample_scorer_at_columns_gives_those_columns_of_the_scores(case):
+    """``sample_scorer(unique, columns)`` (a planner's distinct units, which repeat slots,
+    in any order) draws what ``sample_log_predictive`` draws from the same generator and
+    gives its scores at ``columns``; with no columns it is ``sample_log_predictive``."""
+    c = case.make()
+    xs = encoded(c, case.observations)
+    stats = c.init_stats(1, S, device=CPU, dtype=F64)
+    for n, x in enumerate(xs):
+        stats = c.update(stats, x.unsqueeze(0), torch.tensor([n % (S - 1)]))  # slot S-1 empty
+    unique = {key: t.transpose(0, 1) for key, t in stats.items()}  # S one-slot particles
+    slot = torch.arange(S).repeat(30)
+    columns = torch.tensor([S - 1, 0, 0, 1, S - 1])
+    whole, at, every = (torch.Generator().manual_seed(3) for _ in range(3))
+    want = c.sample_log_predictive(unique, slot, whole)
+    got = c.sample_scorer(unique, columns)(slot, at)
+    assert torch.equal(at.get_state(), whole.get_state())
+    assert got.shape == (slot.shape[0], columns.shape[0])
+    torch.testing.assert_close(got, want[:, columns], rtol=1e-12, atol=1e-12)
+    assert torch.equal(c.sample_scorer(unique)(slot, every), want)

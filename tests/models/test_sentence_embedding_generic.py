@@ -23,6 +23,7 @@ from test_components import (  # noqa: E402, F401 - the generic tests, run on th
     test_predictive_normalises,
     test_predictive_of_empty_slots_is_the_prior_predictive,
     test_sample_log_predictive_scores_the_draws_of_sample,
+    test_sample_scorer_at_columns_gives_those_columns_of_the_scores,
     test_samples_follow_the_predictive,
     test_shapes,
     test_state_dict_round_trip,

@@ -77,6 +77,25 @@ def test_sample_log_predictive_scores_its_draws_as_the_default_path():
 
 
 @pytest.mark.parametrize("D", [1, 3, 8])
+def test_the_scores_at_columns_are_the_default_path_s_columns(D):
+    """``sample_scorer(unique, columns)`` (a planner's distinct units: slots repeated, out of
+    order, some left out) scores at those columns directly (its weights, ``df``, ``h`` and
+    constants taken there once), the default path's scores at them from the same seed."""
+    c, stats_, _ = learned(D)
+    unique = one_slot_particles(stats_)
+    slot = torch.arange(R * K).repeat(6)
+    columns = torch.tensor([3, 0, 0, R * K - 1, 1, 3, 2])
+    scorer = c.sample_scorer(unique, columns)
+    assert isinstance(scorer, StudentTDraws)
+    ours, default = torch.Generator().manual_seed(9), torch.Generator().manual_seed(9)
+    got = scorer(slot, ours)
+    want = Component.sample_log_predictive(c, unique, slot, default)[:, columns]
+    assert got.shape == (slot.shape[0], columns.shape[0])
+    torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
+    assert torch.equal(ours.get_state(), default.get_state())
+
+
+@pytest.mark.parametrize("D", [1, 3, 8])
 def test_the_draws_of_one_slot_follow_its_student_t(D):
     c, stats_, points = learned(D, seed=1)
     unique = one_slot_particles(stats_)

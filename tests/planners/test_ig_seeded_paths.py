@@ -29,7 +29,7 @@ from planner_reference import (
     tiny_model,
 )
 
-from spcoae_torch.models.base import Component
+from spcoae_torch.models.base import Component, select_columns
 from spcoae_torch.models.gaussian_position import GaussianPosition
 from spcoae_torch.planners.base import validate
 from spcoae_torch.planners.information_gain import FORMS, IGProblem, InformationGain
@@ -118,7 +118,9 @@ def test_a_gaussian_modality_scored_under_every_slot_at_once_gives_the_default_p
     monkeypatch.setattr(
         features,
         "sample_scorer",
-        lambda unique: partial(Component.sample_log_predictive, features, unique),
+        lambda unique, columns=None: select_columns(
+            partial(Component.sample_log_predictive, features, unique), columns
+        ),
     )
     default = utilities(model, particles, planner)
     torch.testing.assert_close(own, default, rtol=1e-12, atol=1e-12)
