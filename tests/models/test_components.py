@@ -252,16 +252,21 @@ def test_log_predictive_after_is_update_then_log_predictive(case):
     torch.testing.assert_close(result, expected, rtol=1e-12, atol=1e-12)
 
 
+def one_particle(c, case):
+    """One particle that has learned ``case``'s observations in slots ``0 .. S-2`` (slot
+    ``S-1`` empty), and its ``S`` slots as ``S`` one-slot particles (``unique``'s form)."""
+    stats = c.init_stats(1, S, device=CPU, dtype=F64)
+    for n, x in enumerate(encoded(c, case.observations)):
+        stats = c.update(stats, x.unsqueeze(0), torch.tensor([n % (S - 1)]))
+    return stats, {key: t.transpose(0, 1) for key, t in stats.items()}
+
+
 def test_sample_log_predictive_scores_the_draws_of_sample(case):
     """``sample_log_predictive`` (the planners' pseudo-observations against every distinct
     slot) draws what ``sample`` draws on one particle whose slots are the distinct ones, from
     the same generator, and scores it by ``log_predictive``."""
     c = case.make()
-    xs = encoded(c, case.observations)
-    stats = c.init_stats(1, S, device=CPU, dtype=F64)
-    for n, x in enumerate(xs):
-        stats = c.update(stats, x.unsqueeze(0), torch.tensor([n % (S - 1)]))  # slot S-1 empty
-    unique = {key: t.transpose(0, 1) for key, t in stats.items()}  # S one-slot particles
+    stats, unique = one_particle(c, case)
     slot = torch.arange(S).repeat(40)
     drawn, sampled = torch.Generator().manual_seed(8), torch.Generator().manual_seed(8)
     got = c.sample_log_predictive(unique, slot, drawn)
@@ -276,11 +281,7 @@ def test_sample_scorer_at_columns_gives_those_columns_of_the_scores(case):
     in any order) draws what ``sample_log_predictive`` draws from the same generator and
     gives its scores at ``columns``; with no columns it is ``sample_log_predictive``."""
     c = case.make()
-    xs = encoded(c, case.observations)
-    stats = c.init_stats(1, S, device=CPU, dtype=F64)
-    for n, x in enumerate(xs):
-        stats = c.update(stats, x.unsqueeze(0), torch.tensor([n % (S - 1)]))  # slot S-1 empty
-    unique = {key: t.transpose(0, 1) for key, t in stats.items()}  # S one-slot particles
+    _, unique = one_particle(c, case)
     slot = torch.arange(S).repeat(30)
     columns = torch.tensor([S - 1, 0, 0, 1, S - 1])
     whole, at, every = (torch.Generator().manual_seed(3) for _ in range(3))
