@@ -103,6 +103,15 @@ MODULES: dict[str, tuple[str, list[str]]] = {
             "tests/test_bad_input.py",
         ],
     ),
+    "quadratic_forms": (
+        "spcoae_torch/models/quadratic_forms.py",
+        [
+            "tests/models/test_student_t_density.py",
+            "tests/models/test_student_t_draws.py",
+            "tests/models/test_gaussian_position_edges.py",
+            "tests/models/test_components.py",
+        ],
+    ),
     "filter": (
         "spcoae_torch/engine/filter.py",
         [
@@ -398,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
         nargs="+",
         metavar="PATTERN",
         help="only the mutants whose names match these fnmatch patterns (e.g. the functions a "
-        "change touched: 'spcoae_torch.models.gaussian_position.x_mahalanobis__mutmut_*')",
+        "change touched: 'spcoae_torch.models.quadratic_forms.x_mahalanobis__mutmut_*')",
     )
     parser.add_argument("--list", action="store_true", help="list the modules and their tests")
     args = parser.parse_args(argv)

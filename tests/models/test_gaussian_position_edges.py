@@ -9,7 +9,8 @@ import pyro.distributions as dist
 import pytest
 import torch
 
-from spcoae_torch.models.gaussian_position import GaussianPosition, cholesky
+from spcoae_torch.models.gaussian_position import GaussianPosition
+from spcoae_torch.models.quadratic_forms import cholesky
 from spcoae_torch.rng import seeded_from
 
 CPU = torch.device("cpu")

@@ -16,7 +16,8 @@ import torch
 from scipy import stats
 from scipy.linalg import solve_triangular
 
-from spcoae_torch.models.gaussian_position import GaussianPosition, mahalanobis
+from spcoae_torch.models.gaussian_position import GaussianPosition
+from spcoae_torch.models.quadratic_forms import mahalanobis
 
 R, K = 3, 4
 
