@@ -15,9 +15,8 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
     ``x [*B, *S|1, D]`` broadcast against ``loc``: ``[*B, *S']`` (``S'`` the broadcast of ``S``
     and ``x``'s trailing dims); ``centre [D]`` (default 0) where the values and slots lie.
 
-    Forward substitution in closed form when ``D == 2`` (one coordinate at a time, with no
-    ``[*B, *S, D]`` difference tensor). Otherwise, when ``x`` is one value per leading element
-    (its ``S`` dims all 1: the filter's observation, the planners' pseudo-observations), the
+    When ``x`` is one value per leading element (its ``S`` dims all 1: the filter's
+    observation, the planners' pseudo-observations), the
     factors are inverted once (``L⁻¹``, ``[*S, D, D]``) and, in float64, the quadratic form is
     expanded about ``c = centre``, ``x' = x − c``, ``μ' = μ − c``, ``Λ = L⁻ᵀ L⁻¹``:
 
@@ -42,10 +41,6 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
     otherwise). Else one LAPACK solve per factor with the ``B`` leading elements as its
     right-hand sides.
     """
-    if tril.shape[-1] == 2:
-        y1 = (x[..., 0] - loc[..., 0]) / tril[..., 0, 0]
-        y2 = (x[..., 1] - loc[..., 1] - tril[..., 1, 0] * y1) / tril[..., 1, 1]
-        return y1.pow(2) + y2.pow(2)
     D, S = tril.shape[-1], tril.shape[:-2]
     x_slots = x.shape[x.dim() - 1 - len(S) : -1]
     if x.dim() > len(S) and all(d == 1 for d in x_slots):
