@@ -11,6 +11,7 @@ import torch
 from scipy import stats as st
 
 from spcoae_torch.models.bag_of_words import BagOfWords
+from spcoae_torch.models.base import Component
 
 F64 = torch.float64
 
@@ -126,3 +127,18 @@ def test_the_polya_predictive_draws_and_scores_through_sample():
         {"counts": COUNTS.reshape(1, 4, 6)}, slot[:, None], torch.Generator().manual_seed(7)
     )
     assert torch.equal(got, words.log_predictive(unique, x)[..., 0])
+
+
+def test_before_any_word_the_scores_are_the_default_path_s():
+    """With no word known yet (``G = 0``) the paper predictive's scorer is the default path:
+    every bag empty, scored 0 under every slot and column, the generator consumed as
+    ``sample`` consumes it (the fast path would draw the words of an empty table)."""
+    words = BagOfWords(beta=0.1, pseudo_length=3)
+    unique = {"counts": torch.zeros(3, 1, 0, dtype=F64)}
+    slot = torch.arange(3).repeat(4)
+    columns = torch.tensor([2, 0, 0])
+    ours, default = torch.Generator().manual_seed(8), torch.Generator().manual_seed(8)
+    got = words.sample_scorer(unique, columns)(slot, ours)
+    want = Component.sample_log_predictive(words, unique, slot, default)[:, columns]
+    assert torch.equal(got, want) and torch.equal(got, torch.zeros(12, 3, dtype=F64))
+    assert torch.equal(ours.get_state(), default.get_state())
