@@ -17,7 +17,6 @@ online as new words arrive unless a fixed one is given; an empty bag is a valid 
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, Literal
 
@@ -287,21 +286,28 @@ class BagOfWords(Component):
         self, unique: Stats, columns: Tensor | None = None
     ) -> Callable[[Tensor, torch.Generator], Tensor]:
         """:meth:`Component.sample_scorer`: for the paper's predictive the table ``log W``
-        taken once, with its columns ``[G, C]`` already those of ``columns`` (so the bags'
-        sums come out at the columns, with no gather); the default otherwise."""
+        taken once per decision, with its columns already those of ``columns`` (so the bags'
+        sums come out at the columns, with no gather; else at the slots, then gathered:
+        :meth:`~Component._scores_at_columns`) and its row of zeros for the
+        unspoken words; the default otherwise. A subclass's (or an instance's) own
+        ``sample_log_predictive`` is used as it is."""
+        if self._replaces("sample_log_predictive", BagOfWords):
+            return super().sample_scorer(unique, columns)
         counts = self._pad(unique["counts"])[:, 0]  # [U, G]
-        if self.predictive != "paper" or counts.shape[-1] == 0:
-            default = functools.partial(Component.sample_log_predictive, self, unique)
-            return select_columns(default, columns)
+        G = counts.shape[-1]
+        if self.predictive != "paper" or G == 0:
+            return self._sampled_then_scored(unique, columns)
         a = counts + self.beta  # [U, G]
         log_w = a.log() - self._log_normaliser(counts.sum(-1)).unsqueeze(-1)
-        table = (log_w if columns is None else log_w.index_select(0, columns)).T  # [G, C]
+        direct = self._scores_at_columns(columns, counts.shape[0])
+        table = log_w.index_select(0, columns) if direct else log_w  # [C or U, G]
+        padded = torch.cat([table.T, table.new_zeros(1, table.shape[0])]).contiguous()
 
         def scored(slot: Tensor, generator: torch.Generator) -> Tensor:
             words, spoken = self._draw_words(a, slot, generator)
-            return _sum_of_rows(table, torch.where(spoken, words, counts.shape[-1]))
+            return _sum_of_rows(padded, torch.where(spoken, words, G))
 
-        return scored
+        return scored if direct else select_columns(scored, columns)
 
     def entropy(self, stats: Stats) -> Tensor:
         """Entropy of Dir(t_l + β) over the current vocabulary, per slot ``[.., R, L]``.
@@ -357,17 +363,16 @@ def _draw_from_rows(weights: Tensor, rows: Tensor, num: int, generator: torch.Ge
 BLOCK = 4096
 
 
-def _sum_of_rows(table: Tensor, index: Tensor) -> Tensor:
-    """``out[n] = Σ_k table[index[n, k]]``, with ``index`` ``== G`` adding nothing: ``table [G,
-    U]``, ``index [N, W]`` long in ``[0, G]`` -> ``[N, U]``. One ``index_select`` (into one
-    reused buffer) and add per ``k`` into a block of ``BLOCK`` rows (no ``[N, W, U]``
-    intermediate)."""
-    G, U = table.shape
+def _sum_of_rows(padded: Tensor, index: Tensor) -> Tensor:
+    """``out[n] = Σ_k padded[index[n, k]]``: ``padded [G + 1, U]`` (contiguous, its last row
+    zeros, so that ``index == G`` adds nothing), ``index [N, W]`` long in ``[0, G]`` -> ``[N,
+    U]``. One ``index_select`` (into one reused buffer) and add per ``k`` into a block of
+    ``BLOCK`` rows (no ``[N, W, U]`` intermediate)."""
+    U = padded.shape[1]
     N, W = index.shape
-    padded = torch.cat([table, table.new_zeros(1, U)]).contiguous()  # row G adds 0
-    out = table.new_empty(N, U) if W else table.new_zeros(N, U)  # every block is written
+    out = padded.new_empty(N, U) if W else padded.new_zeros(N, U)  # every block is written
     columns = index.T.contiguous()  # [W, N]
-    scratch = table.new_empty(min(N, BLOCK), U)  # each word's rows, reused
+    scratch = padded.new_empty(min(N, BLOCK), U)  # each word's rows, reused
     for n0 in range(0, N if W else 0, BLOCK):
         block = out[n0 : n0 + BLOCK]
         rows = scratch[: block.shape[0]]

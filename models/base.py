@@ -146,15 +146,37 @@ class Component(ABC):
         self, unique: Stats, columns: Tensor | None = None
     ) -> Callable[[Tensor, torch.Generator], Tensor]:
         """:meth:`sample_log_predictive` on the distinct slots ``unique`` for many calls (a
-        planner's decision draws in chunks): ``scorer(slot, generator)`` is
+        planner's decision draws in chunks; the planners call this, not
+        ``sample_log_predictive``): ``scorer(slot, generator)`` is
         ``sample_log_predictive(unique, slot, generator)[:, columns]``, ``[N, C]`` for
         ``columns [C]`` (long, rows of ``unique``, repeats allowed: a planner's distinct units,
         several of which may share this component's slot; ``None``: every slot, ``[N, U]``).
         The default binds ``unique`` and gathers the columns (:func:`select_columns`); a
         component may compute once what depends on the slots only and score at the columns
-        directly (the Gaussian's factors and quadratic forms,
-        :class:`~spcoae_torch.models.gaussian_position.StudentTDraws`)."""
+        directly (:meth:`_scores_at_columns`; the Gaussian's factors and quadratic forms,
+        :class:`~spcoae_torch.models.gaussian_position.StudentTDraws`, the bag of words'
+        table)."""
         return select_columns(functools.partial(self.sample_log_predictive, unique), columns)
+
+    @staticmethod
+    def _scores_at_columns(columns: Tensor | None, slots: int) -> bool:
+        """Whether a scorer of ``slots`` slots takes its terms at ``columns [C]`` directly:
+        ``C <= COLUMNS_PER_SLOT · slots`` (else it scores at the slots and gathers)."""
+        return columns is not None and columns.shape[0] <= COLUMNS_PER_SLOT * slots
+
+    def _replaces(self, name: str, owner: type) -> bool:
+        """Whether this component's method ``name`` is another than ``owner``'s (a subclass's
+        override or an instance's own, e.g. a test's patch)."""
+        return getattr(getattr(self, name), "__func__", None) is not getattr(owner, name)
+
+    def _sampled_then_scored(
+        self, unique: Stats, columns: Tensor | None
+    ) -> Callable[[Tensor, torch.Generator], Tensor]:
+        """The default path of :meth:`sample_log_predictive` (:meth:`sample` then
+        :meth:`log_predictive`, whatever the class overrides) as a scorer at ``columns``:
+        where a component's own scorer does not apply."""
+        default = functools.partial(Component.sample_log_predictive, self, unique)
+        return select_columns(default, columns)
 
     @abstractmethod
     def entropy(self, stats: Stats) -> Tensor:
@@ -252,6 +274,15 @@ def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:
         _, inverse = torch.unique(keys, dim=0, return_inverse=True)
         first = first_rows(inverse)
     return inverse, first
+
+
+#: A scorer takes its per-slot terms at a planner's columns (its scores then come out there,
+#: with no gather) while there are at most this many columns per slot: each extra column costs
+#: what a slot's scores cost, the gather about a quarter of that (synthetic tables of an
+#: Experiment II call, 19 740 draws and 46 slots, this 2-core machine: the Student-t scores at
+#: the columns break even with the gathered ones at 1.25 columns a slot, and are 1.8x slower at
+#: 2).
+COLUMNS_PER_SLOT = 1.25
 
 
 def select_columns(

@@ -15,7 +15,6 @@ Statistics per particle and slot: ``n [R, K]``, ``sum_x [R, K, D]``, ``sum_xx [R
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -266,12 +265,17 @@ class GaussianPosition(Component):
         embedding's pseudo-sentences in the IG) a :class:`StudentTDraws` of the slots, which
         draws what :meth:`sample` draws (to a few ulp) and scores its draws 1.5x (19 740 draws
         against 46 slots) to 1.6x (2 520) as fast as ``sample`` then ``log_predictive``, at
-        the ``columns`` directly; the default, which the planar (the paper's position, with its
-        closed form) and float32 cases keep, gathers them."""
+        the ``columns`` directly (:meth:`~Component._scores_at_columns`, else
+        gathered); the default, which the planar (the paper's position, with its closed form)
+        and float32 cases keep, gathers them. A subclass's (or an instance's) own
+        ``sample_log_predictive`` is used as it is."""
+        if self._replaces("sample_log_predictive", GaussianPosition):
+            return super().sample_scorer(unique, columns)
         if self.dim == 2 or unique["n"].dtype != torch.float64 or not self._draws_are_student_t():
-            default = functools.partial(Component.sample_log_predictive, self, unique)
-            return select_columns(default, columns)
-        return StudentTDraws.of(self, unique, columns)
+            return self._sampled_then_scored(unique, columns)
+        if self._scores_at_columns(columns, unique["n"].shape[0]):
+            return StudentTDraws.of(self, unique, columns)
+        return select_columns(StudentTDraws.of(self, unique), columns)
 
     def _draws_are_student_t(self) -> bool:
         """Whether :class:`StudentTDraws` scores this class's pseudo-observations as its own
@@ -316,9 +320,9 @@ class GaussianPosition(Component):
 @dataclass(frozen=True, eq=False)
 class StudentTDraws:
     """The planners' pseudo-observations from ``U`` Student-t slots of a
-    :class:`GaussianPosition` (float64, ``D ≠ 2``), each scored under every slot, with what
-    depends on the slots only taken once (:meth:`GaussianPosition.sample_scorer`, once per
-    decision): ``draws(slot [N], generator) -> [N, U]``.
+    :class:`GaussianPosition` (float64, ``D ≠ 2``), each scored at ``C`` columns (slots),
+    with what depends on the slots only taken once (:meth:`GaussianPosition.sample_scorer`,
+    once per decision): ``scorer(slot [N], generator) -> [N, C]``.
 
     The draws come from the ``U`` slots; the scores are at ``C`` columns, each a slot
     (``columns`` of :meth:`of`: a planner's distinct units, which may share a slot), so that
@@ -328,7 +332,7 @@ class StudentTDraws:
         df: ``df [U]``; loc: ``m [U, D]``; factors: the Cholesky factors of the scales as
             rows ``[U, D D]`` (the Student-t predictive, Eq. (x_n)).
         centre: ``m0 [D]``, about which the quadratic forms are expanded.
-        floor: ``df [C]`` of each column's slot.
+        column_df: ``df [C]`` of each column's slot.
         weights: ``[P, C]``, :func:`quadratic_form_weights` about ``centre`` with ``df``
             added to the constant, so that ``features(x − m0) @ weights = df + d``.
         half: ``h = (df + D) / 2`` ``[C]``; constant: ``h log df − log Z`` ``[C]``.
@@ -338,7 +342,7 @@ class StudentTDraws:
     loc: Tensor
     factors: Tensor
     centre: Tensor
-    floor: Tensor
+    column_df: Tensor
     weights: Tensor
     half: Tensor
     constant: Tensor
@@ -357,11 +361,11 @@ class StudentTDraws:
         half = 0.5 * (df + D)
         constant = half * df.log() - component._log_normaliser(df, tril)
         factors = tril.reshape(tril.shape[0], -1).contiguous()  # rows for index_select
-        floor = df
+        column_df = df
         if columns is not None:
             weights = weights.index_select(1, columns)
-            floor, half, constant = (t.index_select(0, columns) for t in (df, half, constant))
-        return cls(df, loc, factors, centre, floor, weights, half, constant)
+            column_df, half, constant = (t.index_select(0, columns) for t in (df, half, constant))
+        return cls(df, loc, factors, centre, column_df, weights, half, constant)
 
     @property
     def dim(self) -> int:
@@ -404,6 +408,6 @@ class StudentTDraws:
         ``log_predictive`` by rounding: ``ε h log(df + d)``, about 1e-14 absolute at ``df``
         40 (tests/models/test_student_t_draws.py). ``df + d`` is held at ``df`` or more (``d ≥
         0``, which the expanded form's rounding can break: :func:`mahalanobis` clamps too)."""
-        shifted = quadratic_form_features(x - self.centre) @ self.weights  # df + d [N, U]
-        torch.maximum(shifted, self.floor, out=shifted).log_()
+        shifted = quadratic_form_features(x - self.centre) @ self.weights  # df + d [N, C]
+        torch.maximum(shifted, self.column_df, out=shifted).log_()
         return torch.addcmul(self.constant, shifted, -self.half, out=shifted)

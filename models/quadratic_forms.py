@@ -16,9 +16,9 @@ def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = No
     and ``x``'s trailing dims); ``centre [D]`` (default 0) where the values and slots lie.
 
     When ``x`` is one value per leading element (its ``S`` dims all 1: the filter's
-    observation, the planners' pseudo-observations), the
-    factors are inverted once (``L⁻¹``, ``[*S, D, D]``) and, in float64, the quadratic form is
-    expanded about ``c = centre``, ``x' = x − c``, ``μ' = μ − c``, ``Λ = L⁻ᵀ L⁻¹``:
+    observation, the planners' pseudo-observations), the factors are inverted once (``L⁻¹``,
+    ``[*S, D, D]``) and, in float64, the quadratic form is expanded about ``c = centre``,
+    ``x' = x − c``, ``μ' = μ − c``, ``Λ = L⁻ᵀ L⁻¹``:
 
         (x' − μ')ᵀ Λ (x' − μ') = Σ_{i≤j} (2 − [i = j]) Λ_ij x'_i x'_j − 2 (Λ μ')ᵀ x' + ‖L⁻¹ μ'‖²,
 

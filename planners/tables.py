@@ -498,9 +498,9 @@ class PseudoObservationTables:
     ) -> Tensor:
         """``log p(S | u)`` against every distinct unit of the pseudo-observations that
         :meth:`sample` draws with the same arguments and generator state (the same draws), as
-        :meth:`unit_log_likelihood` of them, through each component's
-        ``sample_log_predictive`` (no dense events where a component scores its draws
-        itself): ``[A, num, R_b, U]``."""
+        :meth:`unit_log_likelihood` of them, through each component's ``sample_scorer`` at
+        its slot of every unit (no dense events where a component scores its draws itself,
+        and no gather where it scores at the units): ``[A, num, R_b, U]``."""
         units, distinct = self._draw_units(logits, rows, num, generator)
         terms = [
             self._scorers[c.name](self.component_slots(distinct, c), generator)  # [N, U]

@@ -276,18 +276,37 @@ def test_sample_log_predictive_scores_the_draws_of_sample(case):
     torch.testing.assert_close(got, c.log_predictive(unique, x)[..., 0], rtol=1e-12, atol=1e-12)
 
 
-def test_sample_scorer_at_columns_gives_those_columns_of_the_scores(case):
+@pytest.mark.parametrize(
+    "columns",
+    [[S - 1, 0, 0, 1, S - 1], [2, 1, 0, 3, 3, 2, 0, 1, 1, 2, 0]],
+    ids=["scored at the columns", "scored at the slots, gathered"],
+)
+def test_sample_scorer_at_columns_gives_those_columns_of_the_scores(case, columns):
     """``sample_scorer(unique, columns)`` (a planner's distinct units, which repeat slots,
-    in any order) draws what ``sample_log_predictive`` draws from the same generator and
-    gives its scores at ``columns``; with no columns it is ``sample_log_predictive``."""
+    in any order; more than ``COLUMNS_PER_SLOT`` a slot are scored at the slots and gathered)
+    draws what ``sample_log_predictive`` draws from the same generator and gives its scores
+    at ``columns``."""
     c = case.make()
     _, unique = one_particle(c, case)
     slot = torch.arange(S).repeat(30)
-    columns = torch.tensor([S - 1, 0, 0, 1, S - 1])
-    whole, at, every = (torch.Generator().manual_seed(3) for _ in range(3))
+    columns = torch.tensor(columns)
+    whole, at = torch.Generator().manual_seed(3), torch.Generator().manual_seed(3)
     want = c.sample_log_predictive(unique, slot, whole)
     got = c.sample_scorer(unique, columns)(slot, at)
     assert torch.equal(at.get_state(), whole.get_state())
     assert got.shape == (slot.shape[0], columns.shape[0])
     torch.testing.assert_close(got, want[:, columns], rtol=1e-12, atol=1e-12)
-    assert torch.equal(c.sample_scorer(unique)(slot, every), want)
+
+
+def test_sample_scorer_uses_an_instance_s_own_sample_log_predictive(case, monkeypatch):
+    """A component's ``sample_log_predictive`` replaced (on the instance, as a subclass would
+    override it) is what its ``sample_scorer`` scores by, at the columns: the planners call
+    ``sample_scorer``, and a component's own fast scorer must not bypass the replacement."""
+    c = case.make()
+    _, unique = one_particle(c, case)
+    slot = torch.arange(S).repeat(3)
+    marked = torch.arange(slot.shape[0] * S, dtype=F64).reshape(-1, S)
+    monkeypatch.setattr(c, "sample_log_predictive", lambda unique, slot, generator: marked)
+    columns = torch.tensor([1, 1, 0])
+    got = c.sample_scorer(unique, columns)(slot, torch.Generator().manual_seed(0))
+    assert torch.equal(got, marked[:, columns])

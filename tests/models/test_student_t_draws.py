@@ -86,13 +86,27 @@ def test_the_scores_at_columns_are_the_default_path_s_columns(D):
     slot = torch.arange(R * K).repeat(6)
     columns = torch.tensor([3, 0, 0, R * K - 1, 1, 3, 2])
     scorer = c.sample_scorer(unique, columns)
-    assert isinstance(scorer, StudentTDraws)
+    assert isinstance(scorer, StudentTDraws)  # at the columns (fewer than the slots)
     ours, default = torch.Generator().manual_seed(9), torch.Generator().manual_seed(9)
     got = scorer(slot, ours)
     want = Component.sample_log_predictive(c, unique, slot, default)[:, columns]
     assert got.shape == (slot.shape[0], columns.shape[0])
     torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
     assert torch.equal(ours.get_state(), default.get_state())
+
+
+def test_many_more_columns_than_slots_are_scored_at_the_slots_and_gathered():
+    """More than ``COLUMNS_PER_SLOT`` columns a slot: the slots' ``StudentTDraws`` scores
+    gathered, the default path's columns all the same (D = 8)."""
+    c, stats_, _ = learned(8)
+    unique = one_slot_particles(stats_)
+    slot = torch.arange(R * K).repeat(4)
+    columns = torch.arange(R * K).repeat(2).flip(0)  # twice as many columns as slots
+    scorer = c.sample_scorer(unique, columns)
+    assert not isinstance(scorer, StudentTDraws)
+    got = scorer(slot, torch.Generator().manual_seed(2))
+    want = Component.sample_log_predictive(c, unique, slot, torch.Generator().manual_seed(2))
+    torch.testing.assert_close(got, want[:, columns], rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("D", [1, 3, 8])
@@ -136,15 +150,20 @@ def test_a_subclass_that_changes_sample_or_log_predictive_keeps_the_default_path
     assert isinstance(c.sample_scorer(unique), StudentTDraws)
 
 
-def test_a_distance_rounded_below_zero_scores_as_zero():
+@pytest.mark.parametrize("columns", [None, [3, 0, 0, 1]], ids=["every slot", "at columns"])
+def test_a_distance_rounded_below_zero_scores_as_zero(columns):
     """``df + d`` is held at ``df`` (``d ≥ 0``, as :func:`mahalanobis` clamps): with the
     form's constant lowered by 1e-3 (a rounding error far larger than float64's), a value at
-    its slot's mean scores ``−log Z``, the density at ``d = 0``."""
+    its slot's mean scores ``−log Z``, the density at ``d = 0``; at columns, each column's
+    own slot's ``df``."""
     c, stats_, _ = learned(3)
-    scorer = c.sample_scorer(one_slot_particles(stats_))
+    unique = one_slot_particles(stats_)
+    every = c.sample_scorer(unique)
+    at_zero = every.constant - every.half * every.df.log()  # −log Z of every slot
+    slots = torch.arange(R * K) if columns is None else torch.tensor(columns)
+    scorer = c.sample_scorer(unique, None if columns is None else slots)
     weights = scorer.weights.clone()
     weights[-1] -= 1e-3
     lowered = dataclasses.replace(scorer, weights=weights)
-    got = lowered.log_density(scorer.loc).diagonal()  # each slot's mean under its own slot
-    at_zero = scorer.constant - scorer.half * scorer.df.log()  # −log Z
-    torch.testing.assert_close(got, at_zero, rtol=0, atol=1e-9)
+    got = lowered.log_density(every.loc[slots]).diagonal()  # each mean at its own column
+    torch.testing.assert_close(got, at_zero[slots], rtol=0, atol=1e-9)

@@ -81,18 +81,24 @@ def test_auto_is_the_component_sampler_without_a_support(state, form):
 def test_the_words_scored_from_their_draws_give_the_default_path_s_values(
     state, form, length, monkeypatch
 ):
-    """:class:`ComponentSampler` through the bag of words' own ``sample_log_predictive`` (the
+    """:class:`ComponentSampler` through the bag of words' own scorer (``sample_scorer``: the
     words drawn, no ``[N, G]`` counts) gives the values of the default path (``sample`` then
-    ``log_predictive``) from the same seed, to rounding: the same words are drawn."""
+    ``log_predictive``, put in place of the words' ``sample_log_predictive``, which the scorer
+    then uses: counted) from the same seed, to rounding: the same words are drawn."""
     model, particles = state
     words = model.component("words")
     monkeypatch.setattr(words, "pseudo_length", length)
     planner = InformationGain(form, 4, sampler="component")
     own = utilities(model, particles, planner)
-    monkeypatch.setattr(
-        words, "sample_log_predictive", partial(Component.sample_log_predictive, words)
-    )
+    calls = []
+
+    def default_path(unique, slot, generator):
+        calls.append(slot.shape[0])
+        return Component.sample_log_predictive(words, unique, slot, generator)
+
+    monkeypatch.setattr(words, "sample_log_predictive", default_path)
     default = utilities(model, particles, planner)
+    assert calls  # the scorer went through the replaced method
     torch.testing.assert_close(own, default, rtol=1e-12, atol=1e-12)
     assert not torch.equal(own, utilities(model, particles, planner, seed=4))
 
