@@ -280,7 +280,7 @@ class BagOfWords(Component):
         ``[N, G]`` counts nor their dense product (:meth:`sample_scorer`). Equal to
         :meth:`sample` then :meth:`log_predictive` to rounding (the order of the sum). The
         Pólya predictive, and a vocabulary still empty, take the default."""
-        return self.sample_scorer(unique)(slot, generator)
+        return self._words_scorer(unique, None)(slot, generator)
 
     def sample_scorer(
         self, unique: Stats, columns: Tensor | None = None
@@ -293,6 +293,13 @@ class BagOfWords(Component):
         ``sample_log_predictive`` is used as it is."""
         if self._replaces("sample_log_predictive", BagOfWords):
             return super().sample_scorer(unique, columns)
+        return self._words_scorer(unique, columns)
+
+    def _words_scorer(
+        self, unique: Stats, columns: Tensor | None
+    ) -> Callable[[Tensor, torch.Generator], Tensor]:
+        """:meth:`sample_scorer` of this class, whatever a subclass's
+        ``sample_log_predictive`` (which may call this class's)."""
         counts = self._pad(unique["counts"])[:, 0]  # [U, G]
         G = counts.shape[-1]
         if self.predictive != "paper" or G == 0:

@@ -253,10 +253,10 @@ class GaussianPosition(Component):
     def sample_log_predictive(
         self, unique: Stats, slot: Tensor, generator: torch.Generator
     ) -> Tensor:
-        """:meth:`Component.sample_log_predictive` through :meth:`sample_scorer`: ``x_n``
-        drawn from slot ``slot[n]`` of ``unique`` as :meth:`sample` draws it, scored under
-        every slot: ``[N, U]``."""
-        return self.sample_scorer(unique)(slot, generator)
+        """:meth:`Component.sample_log_predictive` through the class's own scorer
+        (:meth:`sample_scorer`): ``x_n`` drawn from slot ``slot[n]`` of ``unique`` as
+        :meth:`sample` draws it, scored under every slot: ``[N, U]``."""
+        return self._student_t_scorer(unique, None)(slot, generator)
 
     def sample_scorer(
         self, unique: Stats, columns: Tensor | None = None
@@ -271,6 +271,13 @@ class GaussianPosition(Component):
         ``sample_log_predictive`` is used as it is."""
         if self._replaces("sample_log_predictive", GaussianPosition):
             return super().sample_scorer(unique, columns)
+        return self._student_t_scorer(unique, columns)
+
+    def _student_t_scorer(
+        self, unique: Stats, columns: Tensor | None
+    ) -> Callable[[Tensor, torch.Generator], Tensor]:
+        """:meth:`sample_scorer` of this class, whatever a subclass's
+        ``sample_log_predictive`` (which may call this class's)."""
         if self.dim == 2 or unique["n"].dtype != torch.float64 or not self._draws_are_student_t():
             return self._sampled_then_scored(unique, columns)
         if self._scores_at_columns(columns, unique["n"].shape[0]):

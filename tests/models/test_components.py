@@ -298,6 +298,26 @@ def test_sample_scorer_at_columns_gives_those_columns_of_the_scores(case, column
     torch.testing.assert_close(got, want[:, columns], rtol=1e-12, atol=1e-12)
 
 
+def test_sample_scorer_uses_a_subclass_s_sample_log_predictive_built_on_its_parent_s(case):
+    """A subclass whose ``sample_log_predictive`` adds to its parent's: ``sample_scorer``
+    scores by the subclass's (the parent's own scorer underneath, no recursion), at the
+    columns, with the parent's draws."""
+    c = case.make()
+    _, unique = one_particle(c, case)
+    parent = type(c)
+
+    class Shifted(parent):
+        def sample_log_predictive(self, unique, slot, generator):
+            return super().sample_log_predictive(unique, slot, generator) + 1.0
+
+    slot = torch.arange(S).repeat(5)
+    columns = torch.tensor([0, S - 1, 0])
+    want = c.sample_log_predictive(unique, slot, torch.Generator().manual_seed(1))
+    c.__class__ = Shifted
+    got = c.sample_scorer(unique, columns)(slot, torch.Generator().manual_seed(1))
+    torch.testing.assert_close(got, want[:, columns] + 1.0, rtol=1e-12, atol=1e-12)
+
+
 def test_sample_scorer_uses_an_instance_s_own_sample_log_predictive(case, monkeypatch):
     """A component's ``sample_log_predictive`` replaced (on the instance, as a subclass would
     override it) is what its ``sample_scorer`` scores by, at the columns: the planners call

@@ -24,6 +24,8 @@ from test_components import (  # noqa: E402, F401 - the generic tests, run on th
     test_predictive_of_empty_slots_is_the_prior_predictive,
     test_sample_log_predictive_scores_the_draws_of_sample,
     test_sample_scorer_at_columns_gives_those_columns_of_the_scores,
+    test_sample_scorer_uses_a_subclass_s_sample_log_predictive_built_on_its_parent_s,
+    test_sample_scorer_uses_an_instance_s_own_sample_log_predictive,
     test_samples_follow_the_predictive,
     test_shapes,
     test_state_dict_round_trip,

@@ -109,6 +109,23 @@ def test_many_more_columns_than_slots_are_scored_at_the_slots_and_gathered():
     torch.testing.assert_close(got, want[:, columns], rtol=1e-12, atol=1e-12)
 
 
+def test_a_subclass_scoring_through_its_parent_s_fast_scores_keeps_them():
+    """D = 3: a subclass whose ``sample_log_predictive`` scales its parent's is scored by it
+    (through ``sample_scorer``), its parent's ``StudentTDraws`` underneath, no recursion."""
+    c, stats_, _ = learned(3)
+    unique = one_slot_particles(stats_)
+    slot = torch.arange(R * K).repeat(3)
+
+    class Halved(GaussianPosition):
+        def sample_log_predictive(self, unique, slot, generator):
+            return 0.5 * super().sample_log_predictive(unique, slot, generator)
+
+    want = c.sample_scorer(unique)(slot, torch.Generator().manual_seed(3))
+    c.__class__ = Halved
+    got = c.sample_scorer(unique, torch.tensor([2, 2, 0]))(slot, torch.Generator().manual_seed(3))
+    torch.testing.assert_close(got, 0.5 * want[:, [2, 2, 0]], rtol=1e-12, atol=1e-12)
+
+
 @pytest.mark.parametrize("D", [1, 3, 8])
 def test_the_draws_of_one_slot_follow_its_student_t(D):
     c, stats_, points = learned(D, seed=1)
