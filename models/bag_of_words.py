@@ -277,29 +277,19 @@ class BagOfWords(Component):
         :meth:`sample` draws (the same, from the same generator), each bag scored as
         ``Σ_{k < |S|} log W_{u w_k}`` (the plug-in product of Eq. S_n, ``log W_ug = log(t_ug +
         β) − log(t_u + G β)``, Appendix A.4) by gathering rows of the ``[G, U]`` table, with no
-        ``[N, G]`` counts nor their dense product (:meth:`sample_scorer`). Equal to
+        ``[N, G]`` counts nor their dense product (:meth:`_own_scorer`). Equal to
         :meth:`sample` then :meth:`log_predictive` to rounding (the order of the sum). The
         Pólya predictive, and a vocabulary still empty, take the default."""
-        return self._words_scorer(unique, None)(slot, generator)
+        return self._own_scorer(unique, None)(slot, generator)
 
-    def sample_scorer(
-        self, unique: Stats, columns: Tensor | None = None
+    def _own_scorer(
+        self, unique: Stats, columns: Tensor | None
     ) -> Callable[[Tensor, torch.Generator], Tensor]:
         """:meth:`Component.sample_scorer`: for the paper's predictive the table ``log W``
         taken once per decision, with its columns already those of ``columns`` (so the bags'
         sums come out at the columns, with no gather; else at the slots, then gathered:
         :meth:`~Component._scores_at_columns`) and its row of zeros for the
-        unspoken words; the default otherwise. A subclass's (or an instance's) own
-        ``sample_log_predictive`` is used as it is."""
-        if self._replaces("sample_log_predictive", BagOfWords):
-            return super().sample_scorer(unique, columns)
-        return self._words_scorer(unique, columns)
-
-    def _words_scorer(
-        self, unique: Stats, columns: Tensor | None
-    ) -> Callable[[Tensor, torch.Generator], Tensor]:
-        """:meth:`sample_scorer` of this class, whatever a subclass's
-        ``sample_log_predictive`` (which may call this class's)."""
+        unspoken words; the default otherwise."""
         counts = self._pad(unique["counts"])[:, 0]  # [U, G]
         G = counts.shape[-1]
         if self.predictive != "paper" or G == 0:

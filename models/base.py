@@ -151,12 +151,24 @@ class Component(ABC):
         ``sample_log_predictive(unique, slot, generator)[:, columns]``, ``[N, C]`` for
         ``columns [C]`` (long, rows of ``unique``, repeats allowed: a planner's distinct units,
         several of which may share this component's slot; ``None``: every slot, ``[N, U]``).
-        The default binds ``unique`` and gathers the columns (:func:`select_columns`); a
-        component may compute once what depends on the slots only and score at the columns
-        directly (:meth:`_scores_at_columns`; the Gaussian's factors and quadratic forms,
+        The default binds ``unique`` and gathers the columns (:func:`select_columns`). A
+        component may have its own (:meth:`_own_scorer`), which computes once what depends on
+        the slots only and scores at the columns directly (:meth:`_scores_at_columns`; the
+        Gaussian's factors and quadratic forms,
         :class:`~spcoae_torch.models.gaussian_position.StudentTDraws`, the bag of words'
-        table)."""
+        table); it is used unless ``sample_log_predictive`` is replaced below the class that
+        defines it (a subclass's or an instance's own), which is then used as it is."""
+        owner = next(k for k in type(self).__mro__ if "_own_scorer" in vars(k))
+        if owner is not Component and not self._replaces("sample_log_predictive", owner):
+            return self._own_scorer(unique, columns)
         return select_columns(functools.partial(self.sample_log_predictive, unique), columns)
+
+    def _own_scorer(
+        self, unique: Stats, columns: Tensor | None
+    ) -> Callable[[Tensor, torch.Generator], Tensor]:
+        """A component's own :meth:`sample_scorer` (the class that defines it makes its
+        ``sample_log_predictive`` this scorer at every slot); the default has none."""
+        raise NotImplementedError(f"{type(self).__name__} has no scorer of its own")
 
     @staticmethod
     def _scores_at_columns(columns: Tensor | None, slots: int) -> bool:

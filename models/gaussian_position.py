@@ -254,12 +254,12 @@ class GaussianPosition(Component):
         self, unique: Stats, slot: Tensor, generator: torch.Generator
     ) -> Tensor:
         """:meth:`Component.sample_log_predictive` through the class's own scorer
-        (:meth:`sample_scorer`): ``x_n`` drawn from slot ``slot[n]`` of ``unique`` as
+        (:meth:`_own_scorer`): ``x_n`` drawn from slot ``slot[n]`` of ``unique`` as
         :meth:`sample` draws it, scored under every slot: ``[N, U]``."""
-        return self._student_t_scorer(unique, None)(slot, generator)
+        return self._own_scorer(unique, None)(slot, generator)
 
-    def sample_scorer(
-        self, unique: Stats, columns: Tensor | None = None
+    def _own_scorer(
+        self, unique: Stats, columns: Tensor | None
     ) -> Callable[[Tensor, torch.Generator], Tensor]:
         """:meth:`Component.sample_scorer`: for ``D ≠ 2`` in float64 (the sentence
         embedding's pseudo-sentences in the IG) a :class:`StudentTDraws` of the slots, which
@@ -267,17 +267,7 @@ class GaussianPosition(Component):
         against 46 slots) to 1.6x (2 520) as fast as ``sample`` then ``log_predictive``, at
         the ``columns`` directly (:meth:`~Component._scores_at_columns`, else
         gathered); the default, which the planar (the paper's position, with its closed form)
-        and float32 cases keep, gathers them. A subclass's (or an instance's) own
-        ``sample_log_predictive`` is used as it is."""
-        if self._replaces("sample_log_predictive", GaussianPosition):
-            return super().sample_scorer(unique, columns)
-        return self._student_t_scorer(unique, columns)
-
-    def _student_t_scorer(
-        self, unique: Stats, columns: Tensor | None
-    ) -> Callable[[Tensor, torch.Generator], Tensor]:
-        """:meth:`sample_scorer` of this class, whatever a subclass's
-        ``sample_log_predictive`` (which may call this class's)."""
+        and float32 cases keep, gathers them."""
         if self.dim == 2 or unique["n"].dtype != torch.float64 or not self._draws_are_student_t():
             return self._sampled_then_scored(unique, columns)
         if self._scores_at_columns(columns, unique["n"].shape[0]):
