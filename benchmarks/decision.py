@@ -305,8 +305,11 @@ RATIO_COLUMNS += ["without_s", "with_s", "ratio"]
 def embedding_ratio(device: torch.device, repeats: int) -> dict[str, Any]:
     """``ig:bayes`` at Experiment II scale without and with the sentence embedding, the two
     decisions alternating (``repeats`` each after two warm-up pairs): medians and ratio."""
-    exp2 = dict(A=53, R=1000, G=200, words=8, device=device)
-    states = [experiment_state(2, **exp2, embedding=embedding) for embedding in (False, True)]
+    A, R, G, words = 53, 1000, 200, 8
+    states = [
+        experiment_state(2, R=R, A=A, G=G, words=words, device=device, embedding=embedding)
+        for embedding in (False, True)
+    ]
     planner = InformationGain("bayes")
     generator = torch.Generator(device=device).manual_seed(0)
     times: list[list[float]] = [[], []]
@@ -318,8 +321,8 @@ def embedding_ratio(device: torch.device, repeats: int) -> dict[str, Any]:
                 times[i].append(seconds)
     without, with_ = (float(np.median(t)) for t in times)
     return {
-        "planner": "ig:bayes", "mode": "sample", "A": 53, "R": 1000, "J": 10,
-        "vocabulary": 200, "words": 8, "device": device.type,
+        "planner": "ig:bayes", "mode": "sample", "A": A, "R": R, "J": planner.num_pseudo,
+        "vocabulary": G, "words": words, "device": device.type,
         "without_s": without, "with_s": with_, "ratio": with_ / without,
     }  # fmt: skip
 

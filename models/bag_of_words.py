@@ -23,7 +23,7 @@ from typing import Any, Literal
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot, select_columns
+from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot
 from spcoae_torch.rng import stacked_inverse_cdf
 
 Predictive = Literal["paper", "polya"]
@@ -287,24 +287,22 @@ class BagOfWords(Component):
     ) -> Callable[[Tensor, torch.Generator], Tensor]:
         """:meth:`Component.sample_scorer`: for the paper's predictive the table ``log W``
         taken once per decision, with its columns already those of ``columns`` (so the bags'
-        sums come out at the columns, with no gather; else at the slots, then gathered:
-        :meth:`~Component._scores_at_columns`) and its row of zeros for the
-        unspoken words; the default otherwise."""
+        sums come out at the columns, with no gather) and its row of zeros for the unspoken
+        words; the default otherwise."""
         counts = self._pad(unique["counts"])[:, 0]  # [U, G]
         G = counts.shape[-1]
         if self.predictive != "paper" or G == 0:
             return self._sampled_then_scored(unique, columns)
         a = counts + self.beta  # [U, G]
         log_w = a.log() - self._log_normaliser(counts.sum(-1)).unsqueeze(-1)
-        direct = self._scores_at_columns(columns, counts.shape[0])
-        table = log_w.index_select(0, columns) if direct else log_w  # [C or U, G]
+        table = log_w if columns is None else log_w.index_select(0, columns)  # [C or U, G]
         padded = torch.cat([table.T, table.new_zeros(1, table.shape[0])]).contiguous()
 
         def scored(slot: Tensor, generator: torch.Generator) -> Tensor:
             words, spoken = self._draw_words(a, slot, generator)
             return _sum_of_rows(padded, torch.where(spoken, words, G))
 
-        return scored if direct else select_columns(scored, columns)
+        return scored
 
     def entropy(self, stats: Stats) -> Tensor:
         """Entropy of Dir(t_l + β) over the current vocabulary, per slot ``[.., R, L]``.

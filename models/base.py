@@ -153,28 +153,27 @@ class Component(ABC):
         several of which may share this component's slot; ``None``: every slot, ``[N, U]``).
         The default binds ``unique`` and gathers the columns (:func:`select_columns`). A
         component may have its own (:meth:`_own_scorer`), which computes once what depends on
-        the slots only and scores at the columns directly (:meth:`_scores_at_columns`; the
-        Gaussian's factors and quadratic forms,
-        :class:`~spcoae_torch.models.gaussian_position.StudentTDraws`, the bag of words'
-        table); it is used unless ``sample_log_predictive`` is replaced below the class that
-        defines it (a subclass's or an instance's own), which is then used as it is."""
+        the slots only and scores at the columns directly (the Gaussian's factors and
+        quadratic forms, :class:`~spcoae_torch.models.gaussian_position.StudentTDraws`, the
+        bag of words' table), given at most :data:`COLUMNS_PER_SLOT` columns a slot (more are
+        scored at the slots and gathered); it is used unless ``sample_log_predictive`` is
+        replaced below the class that defines it (a subclass's or an instance's own), which is
+        then used as it is."""
         owner = next(k for k in type(self).__mro__ if "_own_scorer" in vars(k))
-        if owner is not Component and not self._replaces("sample_log_predictive", owner):
+        if owner is Component or self._replaces("sample_log_predictive", owner):
+            return select_columns(functools.partial(self.sample_log_predictive, unique), columns)
+        slots = next(iter(unique.values())).shape[0]
+        if columns is None or columns.shape[0] <= COLUMNS_PER_SLOT * slots:
             return self._own_scorer(unique, columns)
-        return select_columns(functools.partial(self.sample_log_predictive, unique), columns)
+        return select_columns(self._own_scorer(unique, None), columns)
 
     def _own_scorer(
         self, unique: Stats, columns: Tensor | None
     ) -> Callable[[Tensor, torch.Generator], Tensor]:
-        """A component's own :meth:`sample_scorer` (the class that defines it makes its
-        ``sample_log_predictive`` this scorer at every slot); the default has none."""
+        """A component's own :meth:`sample_scorer` at ``columns`` (``None``: every slot; the
+        class that defines it makes its ``sample_log_predictive`` this scorer at every slot);
+        the default has none."""
         raise NotImplementedError(f"{type(self).__name__} has no scorer of its own")
-
-    @staticmethod
-    def _scores_at_columns(columns: Tensor | None, slots: int) -> bool:
-        """Whether a scorer of ``slots`` slots takes its terms at ``columns [C]`` directly:
-        ``C <= COLUMNS_PER_SLOT · slots`` (else it scores at the slots and gathers)."""
-        return columns is not None and columns.shape[0] <= COLUMNS_PER_SLOT * slots
 
     def _replaces(self, name: str, owner: type) -> bool:
         """Whether this component's method ``name`` is another than ``owner``'s (a subclass's
@@ -288,12 +287,12 @@ def unique_rows(keys: Tensor) -> tuple[Tensor, Tensor]:
     return inverse, first
 
 
-#: A scorer takes its per-slot terms at a planner's columns (its scores then come out there,
-#: with no gather) while there are at most this many columns per slot: each extra column costs
-#: what a slot's scores cost, the gather about a quarter of that (synthetic tables of an
-#: Experiment II call, 19 740 draws and 46 slots, this 2-core machine: the Student-t scores at
-#: the columns break even with the gathered ones at 1.25 columns a slot, and are 1.8x slower at
-#: 2).
+#: A component's own scorer takes its per-slot terms at a planner's columns (its scores then
+#: come out there, with no gather) while there are at most this many columns per slot, since
+#: each extra column costs a slot's scores: on synthetic tables of an Experiment II call
+#: (19 740 draws, 46 slots, this 2-core machine, a test run sharing it) the Student-t scores
+#: at the columns broke even with the gathered ones at 1.25 columns a slot (8.43 against 8.49
+#: ms) and were 1.8x slower at 2.
 COLUMNS_PER_SLOT = 1.25
 
 
@@ -306,10 +305,15 @@ def select_columns(
         return scorer
 
     def scored(slot: Tensor, generator: torch.Generator) -> Tensor:
-        scores = scorer(slot, generator)
-        return scores.gather(1, columns.expand(scores.shape[0], -1))
+        return at_columns(scorer(slot, generator), columns)
 
     return scored
+
+
+def at_columns(scores: Tensor, columns: Tensor) -> Tensor:
+    """``scores[:, columns]`` of ``scores [N, U]`` and ``columns [C]`` (long): ``[N, C]``, by a
+    gather of the expanded index (3x faster than advanced indexing on the CPU)."""
+    return scores.gather(1, columns.expand(scores.shape[0], -1))
 
 
 def first_rows(inverse: Tensor) -> Tensor:

@@ -25,7 +25,7 @@ import pyro.distributions as dist
 import torch
 from torch import Tensor
 
-from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot, select_columns
+from spcoae_torch.models.base import Attachment, Component, Stats, add_to_slot
 from spcoae_torch.models.quadratic_forms import (
     cholesky,
     mahalanobis,
@@ -265,22 +265,19 @@ class GaussianPosition(Component):
         embedding's pseudo-sentences in the IG) a :class:`StudentTDraws` of the slots, which
         draws what :meth:`sample` draws (to a few ulp) and scores its draws 1.5x (19 740 draws
         against 46 slots) to 1.6x (2 520) as fast as ``sample`` then ``log_predictive``, at
-        the ``columns`` directly (:meth:`~Component._scores_at_columns`, else
-        gathered); the default, which the planar (the paper's position, with its closed form)
-        and float32 cases keep, gathers them."""
+        the ``columns`` directly; the default, which the planar (the paper's position, with
+        its closed form) and float32 cases keep, gathers them."""
         if self.dim == 2 or unique["n"].dtype != torch.float64 or not self._draws_are_student_t():
             return self._sampled_then_scored(unique, columns)
-        if self._scores_at_columns(columns, unique["n"].shape[0]):
-            return StudentTDraws.of(self, unique, columns)
-        return select_columns(StudentTDraws.of(self, unique), columns)
+        return StudentTDraws.of(self, unique, columns)
 
     def _draws_are_student_t(self) -> bool:
         """Whether :class:`StudentTDraws` scores this class's pseudo-observations as its own
         ``sample`` then ``log_predictive`` would: they are those of
         :meth:`_student_t_events` (a subclass that changes either keeps the default path
         unless it names itself there)."""
-        cls, owner = type(self), self._student_t_events()
-        return cls.sample is owner.sample and cls.log_predictive is owner.log_predictive
+        owner = self._student_t_events()
+        return not (self._replaces("sample", owner) or self._replaces("log_predictive", owner))
 
     @classmethod
     def _student_t_events(cls) -> type[GaussianPosition]:

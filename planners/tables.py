@@ -46,7 +46,7 @@ from torch import Tensor
 
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.engine.particles import ParticleState
-from spcoae_torch.models.base import Component, Stats, first_rows
+from spcoae_torch.models.base import Component, Stats, at_columns, first_rows
 from spcoae_torch.rng import categorical, finite_or_zero, shifted_exp
 
 
@@ -395,8 +395,8 @@ class PseudoObservationTables:
         for c in self.sampled:
             t = per_component[c.name]
             index = self.unit_slot[c.name]
-            if index is not None:  # (a gather of the expanded index: 3x advanced indexing)
-                t = t.gather(1, index.expand(t.shape[0], -1))
+            if index is not None:
+                t = at_columns(t, index)
             terms.append(t)
         return self._total(terms, size)
 

@@ -56,10 +56,11 @@ def standard_normal(shape: tuple[int, ...], *, dtype: torch.dtype, device: torch
     """Standard normal draws ``[*shape]`` from torch's global RNG: the values of
     ``torch.empty(shape).normal_()`` to a few ulp, from the same uniforms (the generator is
     left where ``normal_`` leaves it), faster in float64 on the CPU: on this project's
-    machine 1.5x at one thread and 2.0-2.1x at two for 157 920 values (the sentence
+    machine 1.5x at one thread and 1.4-2.1x at two for 157 920 values (the sentence
     embedding's 19 740 pseudo-sentences of 8), 1.2x at one and 1.0-1.25x at two for 20 160
     (medians of 40, alternating with ``normal_`` in one process, the freed memory retained
-    as the command line does).
+    as the command line does; the two-thread gain at 157 920 read 2.0-2.1x in one session and
+    1.4-1.5x in the next).
 
     torch's CPU ``normal_`` (``normal_fill`` in torch 2.13's
     ATen/native/cpu/DistributionTemplates.h; a contiguous tensor of at least 16 values; if a
