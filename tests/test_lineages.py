@@ -175,6 +175,10 @@ def test_a_rejuvenating_filter_with_lineages_equals_it_without_to_the_bit(every)
         members = lineages.first[lineages.inverse]
         for t in shared.state.particle_tensors():
             assert torch.equal(t, t[members])
+        # the histories are kept once per lineage, and the particles read their lineage's row
+        history = shared.state.history
+        assert history.concept_rows.shape[0] == lineages.num_lineages
+        assert torch.equal(history.row, lineages.inverse)
 
 
 def test_a_step_that_moves_histories_or_a_checkpoint_forgets_the_lineages():

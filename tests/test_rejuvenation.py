@@ -85,7 +85,7 @@ def test_the_move_leaves_the_exact_posterior_invariant(L, K, sweeps, split_merge
         stats,
         weights,
         torch.tensor(-1.5, dtype=torch.float64),
-        history=History(concepts, positions),
+        history=History.of_particles(concepts, positions),
     )
     for t in range(5):
         state = rejuvenate(

@@ -87,11 +87,15 @@ def advance(
     )
     prior_weights = torch.log_softmax(state.log_weights, dim=0)
     log_weights = state.log_weights + log_increment
-    genealogy, history = state.recorded(concept, position)
+    genealogy, history = state.genealogy, state.history
+    if history is None:
+        genealogy = genealogy.append(concept, position)
+        if ancestors is not None:
+            genealogy = genealogy.resampled(ancestors)
+    else:  # a row per new lineage, from the particle it descends from
+        history = history.extended(concept, position, parents, lineages.inverse)
     if ancestors is not None:
         log_weights = torch.zeros_like(log_weights)
-        genealogy = genealogy.resampled(ancestors)
-        history = None if history is None else history.select(ancestors)
     new_state = ParticleState(
         n_ci=n_ci.index_select(0, lineages.inverse),
         stats=stats_rows(stats, lineages.inverse),

@@ -77,40 +77,76 @@ class Genealogy:
 
 @dataclass(frozen=True)
 class History:
-    """Each particle's own assignment of every observation: ``concepts, positions [R, N]``.
+    """Each particle's own assignment of every observation, kept once per distinct row.
 
     The genealogy stores a step's assignments once and the ancestors that link them, which is
     enough as long as a past assignment never changes after it was drawn. A move that changes
     past assignments (the filter's rejuvenation, :mod:`spcoae_torch.engine.rejuvenation`)
     makes the histories of two copies of one particle differ, so a filter that rejuvenates
-    keeps every particle's full history instead (``O(R N)`` memory; a step appends a column,
-    resampling takes rows).
+    keeps every particle's full history instead. Most particles are copies (a few tens of
+    lineages among R = 1000), so the histories are stored as rows ``concept_rows,
+    position_rows [U, N]`` and the row of each particle ``row [R]``: a step appends a column to
+    the rows of the new lineages (``O(U N)``), resampling takes entries of ``row`` (``O(R)``);
+    the ``[R, N]`` histories (:attr:`concepts`, :attr:`positions`) are built when read. On the
+    rejuvenation benchmark's state (R = 1000, 185 observations) the per-particle ``[R, N]``
+    copies of every step took more time than the rejuvenation's Gibbs sites.
+
+    Attributes:
+        concept_rows, position_rows: ``[U, N]`` long, the distinct histories (a history may
+            appear in more than one row).
+        row: ``[R]`` long, the row of each particle.
     """
 
-    concepts: Tensor
-    positions: Tensor
+    concept_rows: Tensor
+    position_rows: Tensor
+    row: Tensor
 
     @classmethod
     def empty(cls, num_particles: int, device: torch.device) -> History:
-        empty = torch.zeros(num_particles, 0, dtype=torch.long, device=device)
-        return cls(empty, empty.clone())
+        empty = torch.zeros(1, 0, dtype=torch.long, device=device)
+        row = torch.zeros(num_particles, dtype=torch.long, device=device)
+        return cls(empty, empty.clone(), row)
+
+    @classmethod
+    def of_particles(cls, concepts: Tensor, positions: Tensor) -> History:
+        """The histories ``concepts, positions [R, N]``, a row per particle."""
+        row = torch.arange(concepts.shape[0], device=concepts.device)
+        return cls(concepts, positions, row)
 
     @property
     def num_observations(self) -> int:
-        return self.concepts.shape[1]
+        return self.concept_rows.shape[1]
 
-    def append(self, concept: Tensor, position: Tensor) -> History:
-        """The histories with the step's ``concept, position [R]`` as their last column."""
+    @cached_property
+    def concepts(self) -> Tensor:
+        """``[R, N]``: the concept C_n each particle gave each observation."""
+        return self.concept_rows.index_select(0, self.row)
+
+    @cached_property
+    def positions(self) -> Tensor:
+        """``[R, N]``: the position distribution i_n each particle gave each observation."""
+        return self.position_rows.index_select(0, self.row)
+
+    def of(self, particles: Tensor) -> tuple[Tensor, Tensor]:
+        """``(concepts, positions)``, each ``[M, N]``: the histories of ``particles [M]``."""
+        rows = self.row.index_select(0, particles)
+        return self.concept_rows.index_select(0, rows), self.position_rows.index_select(0, rows)
+
+    def extended(self, concept: Tensor, position: Tensor, sources: Tensor, row: Tensor) -> History:
+        """The histories after a step whose particles drew ``concept, position [R]``: row ``u``
+        is particle ``sources[u]``'s history with its draw as the last column, and particle
+        ``r`` of the new state reads row ``row[r]`` (the filter's new lineages: every particle
+        of lineage ``u`` descends from a copy of ``sources[u]`` that drew the same cell)."""
+        concepts, positions = self.of(sources)
         return History(
-            torch.cat([self.concepts, concept.unsqueeze(1)], 1),
-            torch.cat([self.positions, position.unsqueeze(1)], 1),
+            torch.cat([concepts, concept.index_select(0, sources).unsqueeze(1)], 1),
+            torch.cat([positions, position.index_select(0, sources).unsqueeze(1)], 1),
+            row,
         )
 
     def select(self, ancestors: Tensor) -> History:
         """The histories of particles ``ancestors [R]`` (resampling)."""
-        return History(
-            self.concepts.index_select(0, ancestors), self.positions.index_select(0, ancestors)
-        )
+        return History(self.concept_rows, self.position_rows, self.row.index_select(0, ancestors))
 
 
 @dataclass(frozen=True)
@@ -244,12 +280,6 @@ class ParticleState:
             return self.history.num_observations
         return len(self.genealogy)
 
-    def recorded(self, concept: Tensor, position: Tensor) -> tuple[Genealogy, History | None]:
-        """The genealogy and history once a step's ``concept, position [R]`` are recorded."""
-        if self.history is not None:
-            return self.genealogy, self.history.append(concept, position)
-        return self.genealogy.append(concept, position), None
-
     @cached_property
     def _trace(self) -> tuple[Tensor, Tensor]:
         if self.history is not None:
@@ -336,7 +366,7 @@ class ParticleState:
                 history[key.split(".", 1)[1]] = t
         own = None
         if "history.concepts" in flat:
-            own = History(flat["history.concepts"], flat["history.positions"])
+            own = History.of_particles(flat["history.concepts"], flat["history.positions"])
         return cls(
             n_ci=flat["n_ci"],
             stats=stats,

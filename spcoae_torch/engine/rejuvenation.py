@@ -179,11 +179,12 @@ def rejuvenate(
     sites = torch.tensor(window_sites(n, window, generator), dtype=torch.long)
     if state.lineages is not None:  # the filter's record: the same groups, no comparison
         group, first = state.lineages.inverse, state.lineages.first
-    else:
-        history = torch.cat([state.history.concepts, state.history.positions], 1)
-        group, first = unique_rows(history.to(torch.float64))  # [R] group, [U] representative
-    concepts = state.history.concepts.index_select(0, first)
-    positions = state.history.positions.index_select(0, first)
+    else:  # the distinct histories among the history's rows
+        own = state.history
+        rows = torch.cat([own.concept_rows, own.position_rows], 1).to(torch.float64)
+        group = unique_rows(rows)[0].index_select(0, own.row)  # [R]
+        first = first_rows(group)  # [U] a representative of each
+    concepts, positions = state.history.of(first)  # [U, n] each
     n_ci, stats = state.n_ci.index_select(0, first), stats_rows(state.stats, first)
     cells = model.L * model.K
     for _ in range(sweeps):
@@ -227,14 +228,16 @@ def rejuvenate(
                 kept = where_rows(same[c.attach], parents, moved[c.name])
                 for key, t in stats[c.name].items():
                     t.index_copy_(0, rows, kept[key])
-    concepts, positions = concepts.index_select(0, group), positions.index_select(0, group)
+    history = History(concepts, positions, group)  # a row per group
     n_ci, stats = n_ci.index_select(0, group), stats_rows(stats, group)
     lineages: Lineages | None = None  # after split-merge: copies may have parted
     if split_merge and n >= 2:  # per particle: copies of a history propose independently
-        sampler = GibbsSampler.on_rows(model, log, concepts, positions, n_ci, stats, generator)
+        sampler = GibbsSampler.on_rows(
+            model, log, history.concepts, history.positions, n_ci, stats, generator
+        )
         for j in range(split_merge):
             sampler.split_merge(KINDS[(first_kind + j) % len(KINDS)])
-        concepts, positions = sampler.concepts, sampler.positions
+        history = History.of_particles(sampler.concepts, sampler.positions)
         n_ci, stats = sampler.n_ci, sampler.stats
     else:
         lineages = Lineages(group, first_rows(group))  # the groups: still exact
@@ -244,7 +247,7 @@ def rejuvenate(
         log_weights=state.log_weights,
         log_evidence=state.log_evidence,
         genealogy=state.genealogy,
-        history=History(concepts, positions),
+        history=history,
     )
     if lineages is None:
         return result
