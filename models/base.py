@@ -248,11 +248,17 @@ def add_to_slot(t: Tensor, slot: Tensor, value: Tensor | float, *, event_dims: i
     """
     inner = t.shape[t.dim() - event_dims - 1 :]  # [S, *E]
     event = inner[1:]
-    index = slot.reshape(*slot.shape, 1, *(1,) * event_dims).expand(*slot.shape, 1, *event)
-    src = torch.as_tensor(value, dtype=t.dtype, device=t.device)
+    index = slot.reshape(*slot.shape, 1, *(1,) * event_dims)
+    if event:
+        index = index.expand(*slot.shape, 1, *event)
+    out = t  # t's leading dims broadcast against slot's: a view where they differ
+    if t.shape[: t.dim() - len(inner)] != slot.shape:
+        out = t.expand(*slot.shape, *inner)
+    if isinstance(value, int | float):  # the scalar's scatter: no tensor made for it
+        return out.scatter(slot.dim(), index, value, reduce="add")
+    src = value.to(t.dtype)
     if src.dim():
         src = src.unsqueeze(src.dim() - event_dims)  # [*B, R|1, 1, *E]
-    out = t.expand(*slot.shape, *inner)  # a view: t's leading dims broadcast against slot's
     return out.scatter_add(slot.dim(), index, src.expand(*slot.shape, 1, *event))
 
 

@@ -88,8 +88,8 @@ class History:
     position_rows [U, N]`` and the row of each particle ``row [R]``: a step appends a column to
     the rows of the new lineages (``O(U N)``), resampling takes entries of ``row`` (``O(R)``);
     the ``[R, N]`` histories (:attr:`concepts`, :attr:`positions`) are built when read. On the
-    rejuvenation benchmark's state (R = 1000, 185 observations) the per-particle ``[R, N]``
-    copies of every step took more time than the rejuvenation's Gibbs sites.
+    rejuvenation benchmark's state (R = 1000, 31 lineages, about 185 observations) the
+    per-particle ``[R, N]`` copies took about 0.25 ms of a 1.8 ms step.
 
     Attributes:
         concept_rows, position_rows: ``[U, N]`` long, the distinct histories (a history may

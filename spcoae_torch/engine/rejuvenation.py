@@ -201,33 +201,32 @@ def rejuvenate(
                 continue  # every particle drew its old cell (no group split): nothing changes
             pairs, group = torch.unique(group * cells + choice, return_inverse=True)
             parent, cell = pairs // cells, pairs % cells
-            # every new group starts as a copy of its parent, exact (not (s − x) + x); the few
-            # that drew another cell are rebuilt: ``rows [M]``, from their parents ``src [M]``
-            n_ci, stats = n_ci.index_select(0, parent), stats_rows(stats, parent)
+            new_c, new_i = cell // model.K, cell % model.K
             concepts, positions = (
                 concepts.index_select(0, parent),
                 positions.index_select(0, parent),
             )
-            concepts[:, m], positions[:, m] = cell // model.K, cell % model.K
-            rows = (cell != old.index_select(0, parent)).nonzero().squeeze(-1)
-            src = parent.index_select(0, rows)
-            new_c, new_i = concepts[rows, m], positions[rows, m]
-            moved_ci, moved = model.assign(
-                out_ci.index_select(0, src), stats_rows(out_stats, src), x, new_c, new_i
-            )
-            n_ci.index_copy_(0, rows, moved_ci)
-            # a component whose own slot is the old one keeps its statistics exactly too
-            same = {
-                "C": new_c == old_c.index_select(0, src),
-                "i": new_i == old_i.index_select(0, src),
+            concepts[:, m], positions[:, m] = new_c, new_i
+            # every new group is its parent with x moved to the drawn cell, except that a group
+            # whose cell (a component whose slot) is the old one keeps its parent's exactly
+            # (not (s − x) + x)
+            kept = {
+                "C": new_c == old_c.index_select(0, parent),
+                "i": new_i == old_i.index_select(0, parent),
             }
-            for c in model.components:
-                if c.name not in x:
-                    continue  # unobserved here: the parent's statistics, unchanged
-                parents = select_rows(stats[c.name], rows)
-                kept = where_rows(same[c.attach], parents, moved[c.name])
-                for key, t in stats[c.name].items():
-                    t.index_copy_(0, rows, kept[key])
+            moved_ci, moved = model.assign(
+                out_ci.index_select(0, parent), stats_rows(out_stats, parent), x, new_c, new_i
+            )
+            stayed = (kept["C"] & kept["i"]).reshape(-1, 1, 1)
+            n_ci = torch.where(stayed, n_ci.index_select(0, parent), moved_ci)
+            stats = {
+                c.name: (
+                    where_rows(kept[c.attach], select_rows(stats[c.name], parent), moved[c.name])
+                    if c.name in x
+                    else select_rows(stats[c.name], parent)  # unobserved here: unchanged
+                )
+                for c in model.components
+            }
     history = History(concepts, positions, group)  # a row per group
     n_ci, stats = n_ci.index_select(0, group), stats_rows(stats, group)
     lineages: Lineages | None = None  # after split-merge: copies may have parted
