@@ -256,7 +256,7 @@ def add_to_slot(t: Tensor, slot: Tensor, value: Tensor | float, *, event_dims: i
         out = t.expand(*slot.shape, *inner)
     if isinstance(value, int | float):  # the scalar's scatter: no tensor made for it
         return out.scatter(slot.dim(), index, value, reduce="add")
-    src = value.to(t.dtype)
+    src = torch.as_tensor(value, dtype=t.dtype, device=t.device)
     if src.dim():
         src = src.unsqueeze(src.dim() - event_dims)  # [*B, R|1, 1, *E]
     return out.scatter_add(slot.dim(), index, src.expand(*slot.shape, 1, *event))

@@ -156,6 +156,10 @@ class Lineages:
     Particles of one lineage have one history; in the paper's filter the converse holds too
     (one lineage per distinct history). After rejuvenation, whose groups become the lineages,
     two groups whose moves made their histories equal stay apart: a finer split, still exact.
+    A rejuvenating filter's step builds its :class:`History` rows from them (one row per new
+    lineage, :meth:`History.extended`), so the record is valid only with the histories it was
+    made with: :meth:`describes` checks the counts and statistics, not the history, and a
+    state whose history is replaced must drop its ``lineage_record`` too.
 
     Attributes:
         inverse: ``[R]`` long, the lineage of each particle, in ``[0, U)``.

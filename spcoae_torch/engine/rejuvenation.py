@@ -32,7 +32,9 @@ sweep visits them in a random order. Why both halves:
   independently of the particles' states and shared by all of them, which keeps every site
   update an exact Gibbs step and lets the observation's value broadcast over the particles
   (``x [1, *event]``); computed once per distinct history (:func:`rejuvenate`), a site costs
-  about a third of a filter step at R = 1000.
+  about 0.9 ms on benchmarks/rejuvenation.py's state (R = 1000, 31 groups, one thread), 0.6
+  of the paper filter's step there: about 300 small tensor operations, whatever the number
+  of groups.
 
 The defaults (one sweep over W = 20 sites every 5 steps) come from the accuracy sweep of
 benchmarks/rejuvenation.py (see :data:`DEFAULT_WINDOW`). ``split_merge`` adds, after the
@@ -144,7 +146,8 @@ def rejuvenate(
     ``split_merge`` split-merge proposals.
 
     Args:
-        state: particles with their own :class:`History` ``[R, n]`` and ``n`` observations.
+        state: particles with their own :class:`History` (its rows ``[U, n]`` and the row of
+            each particle ``[R]``) and ``n`` observations.
         log: the ``n`` observations' encoded values.
         split_merge: Metropolis-Hastings split-merge proposals (:meth:`GibbsSampler.split_merge`,
             each invariant for the target), the kinds cycling from ``KINDS[first_kind]``; every
@@ -162,12 +165,14 @@ def rejuvenate(
     conditional q̃ [U, L, K] is computed once (``model.remove``, ``model.log_joint``), every
     particle draws its own cell from its group's row with its own uniform (the same draws as
     the per-particle :func:`gibbs_site`), and the new groups are the distinct (group, cell)
-    pairs; a group keeps its statistics exactly when it draws its old cell, otherwise it gets
-    ``model.assign`` of the new cell; the draws test each particle's uniform against its
-    group's current cell first (:func:`~spcoae_torch.rng.inverse_cdf_rows`), and a site at
-    which every particle keeps its cell changes nothing (nothing is regrouped or rebuilt).
-    The groups grow as copies part, at most to R; the R particles' tensors are gathered once
-    at the end.
+    pairs; every new group is its parent with the observation moved to the drawn cell
+    (``model.assign``), except that one which draws its old cell (a component whose slot is
+    the old one) keeps its parent's statistics exactly; the draws test each particle's
+    uniform against its group's current cell first
+    (:func:`~spcoae_torch.rng.inverse_cdf_rows`), and a site at which every particle keeps its
+    cell changes nothing (nothing is regrouped or rebuilt).
+    The groups grow as copies part, at most to R; the R particles' counts and statistics are
+    gathered once at the end, and the histories stay one row per group.
     """
     if state.history is None:
         raise ValueError("rejuvenation needs every particle's own history (History)")
@@ -179,10 +184,11 @@ def rejuvenate(
     sites = torch.tensor(window_sites(n, window, generator), dtype=torch.long)
     if state.lineages is not None:  # the filter's record: the same groups, no comparison
         group, first = state.lineages.inverse, state.lineages.first
-    else:  # the distinct histories among the history's rows
+    else:  # the distinct histories among the rows the particles read
         own = state.history
         rows = torch.cat([own.concept_rows, own.position_rows], 1).to(torch.float64)
-        group = unique_rows(rows)[0].index_select(0, own.row)  # [R]
+        distinct = unique_rows(rows)[0].index_select(0, own.row)  # [R], with gaps where no
+        group = torch.unique(distinct, return_inverse=True)[1]  # particle reads a row (select)
         first = first_rows(group)  # [U] a representative of each
     concepts, positions = state.history.of(first)  # [U, n] each
     n_ci, stats = state.n_ci.index_select(0, first), stats_rows(state.stats, first)
