@@ -40,18 +40,32 @@ def test_padding_keeps_latest_observation_and_maps_the_rest(pf):
             assert (int(pad_c[r, a]), int(pad_i[r, a])) == divmod(best, pf.model.K)
 
 
-def test_learning_scores_are_weighted_scikit_learn_aris(pf):
+#: Candidate 4 (another room) said "kitchen" too: the particles disagree on every score.
+MIXED = [0, 2, 0, 4]
+
+
+def test_learning_scores_are_weighted_scikit_learn_aris():
+    pf = ParticleFilter(paper_model(), 60, seed=3)
+    for a in MIXED:
+        pf.update(Observation(position=CANDIDATES[a].tolist(), words=[WORDS.get(a, "kitchen")]))
     given = {"position": CANDIDATES}
-    w = pf.weights()
-    scores = learning_scores(pf.model, pf.state, w, given, TRUTH, HISTORY)
-    pad_c, pad_i = padded_assignments(pf.model, pf.state, given, HISTORY)
-    expected = sum(float(w[r]) * adjusted_rand_score(TRUTH, pad_c[r].numpy()) for r in range(60))
-    assert scores["ari_C_padded"] == pytest.approx(expected, abs=1e-10)
-    step = sum(
-        float(w[r]) * adjusted_rand_score(TRUTH[HISTORY], pf.state.positions[r].numpy())
-        for r in range(60)
-    )
-    assert scores["ari_i"] == pytest.approx(step, abs=1e-10)
+    # unequal weights (the filter's are 1/R after its resampling at every step)
+    noise = torch.randn(60, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    w = torch.softmax(2.0 * noise, 0)
+    assert float(w.max() / w.min()) > 10
+    scores = learning_scores(pf.model, pf.state, w, given, TRUTH, MIXED)
+    pad_c, pad_i = padded_assignments(pf.model, pf.state, given, MIXED)
+    state = pf.state
+    expected = {
+        "ari_C": (TRUTH[MIXED], state.concepts),
+        "ari_i": (TRUTH[MIXED], state.positions),
+        "ari_C_padded": (TRUTH, pad_c),
+        "ari_i_padded": (TRUTH, pad_i),
+    }
+    for key, (truth, labels) in expected.items():
+        aris = np.array([adjusted_rand_score(truth, labels[r].numpy()) for r in range(60)])
+        assert scores[key] == pytest.approx(float(w.numpy() @ aris), abs=1e-10), key
+        assert np.ptp(aris) > 0.4, key  # the particles disagree: the weighting matters
 
 
 def _words(model, word):

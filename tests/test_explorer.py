@@ -14,7 +14,11 @@ from spcoae_torch.engine import ParticleFilter
 from spcoae_torch.engine.factory import paper_model
 from spcoae_torch.envs import load_environment
 from spcoae_torch.errors import UserError
-from spcoae_torch.exploration.collectors import columns_of, default_collectors
+from spcoae_torch.exploration.collectors import (
+    InformationGainSpread,
+    columns_of,
+    default_collectors,
+)
 from spcoae_torch.exploration.explorer import ExplorationOver, Explorer
 from spcoae_torch.exploration.run_store import LOG
 from spcoae_torch.exploration.session import explore
@@ -79,10 +83,42 @@ def test_with_revisits_a_tie_goes_to_a_candidate_not_yet_visited(env):
     assert explorer.planner.select(utilities, prefer=unvisited) == steps[0].decision.index
 
 
+def expected_stop(bests, threshold, patience):
+    """The steps a run takes under the IG stopping rule, by its definition: it stops after the
+    step at which the largest IG has been below ``threshold`` ``patience`` times in a row;
+    ``(steps, whether it stopped)``."""
+    streak = 0
+    for n, best in enumerate(bests, 1):
+        streak = streak + 1 if best < threshold else 0
+        if streak >= patience:
+            return n, True
+    return len(bests), False
+
+
 def test_ig_stopping_rule(env):
-    explorer = make_explorer(env, planner="ig", stop_below=1e9, patience=2)
-    steps = explorer.run(env.teacher(), steps=20)
-    assert len(steps) == 2 and explorer.should_stop()
+    free = make_explorer(env, planner="ig", R=30)  # the same decisions, no rule
+    bests = [s.decision.max_information_gain for s in free.run(env.teacher(), steps=12)]
+    # thresholds at every IG the run saw (its first steps have none: no word is known yet)
+    cases = {(t, p): expected_stop(bests, t, p) for t in bests for p in (1, 2, 3, 4)}
+    assert len(set(cases.values())) > 2  # the rule's outcome depends on the threshold
+    reset = [(t, p) for (t, p), (n, stopped) in cases.items() if p < n and stopped]
+    assert reset  # a step above the threshold restarted the streak before the stop
+    for threshold, patience in [min(cases, key=cases.get), max(cases, key=cases.get), reset[0]]:
+        explorer = make_explorer(env, planner="ig", R=30, stop_below=threshold, patience=patience)
+        steps = explorer.run(env.teacher(), steps=12)
+        assert (len(steps), explorer.should_stop()) == cases[threshold, patience]
+
+
+def test_the_ig_columns_are_the_spread_over_the_allowed_candidates(env):
+    explorer = make_explorer(env, planner="ig", R=30)
+    for step in explorer.run(env.teacher(), steps=3):
+        ig = step.decision.information_gain.numpy()[np.asarray(step.decision.allowed)]
+        got = InformationGainSpread().fetch(explorer, step)
+        want = [ig.max(), ig.min(), ig.mean(), ig.std(ddof=1)]
+        np.testing.assert_allclose([got[c] for c in InformationGainSpread.columns], want)
+    nearest = make_explorer(env)
+    step = nearest.run(env.teacher(), steps=1)[0]
+    assert all(np.isnan(v) for v in InformationGainSpread().fetch(nearest, step).values())
 
 
 def test_tell_with_bad_input_changes_nothing(env):
@@ -133,7 +169,6 @@ def test_outputs_of_a_run(tmp_path):
     assert summary["steps"] == 6
     rows = list(csv.DictReader(open(out / "steps.csv")))
     assert len(rows) == 6 and list(rows[0]) == columns_of(default_collectors())
-    assert all(float(r["ig_max"]) >= float(r["ig_min"]) for r in rows)
     log = [json.loads(line) for line in open(out / LOG)]
     assert [r["step"] for r in log] == [1, 2, 3, 4, 5, 6]
     assert all(set(r["observation"]) == {"position", "words"} for r in log)

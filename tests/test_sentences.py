@@ -331,9 +331,13 @@ def test_extras_are_included_like_the_plain_teacher(flat, builtin, pipeline):
     assert teacher.answer(3)["label"] == "x3"
 
 
-def test_shared_corpus_on_the_flat_and_a_sigverse_home(flat, pipeline):
+def shared_corpus():
     root = need(room_sentences_root() / CORPUS_FILE, "the room-sentence corpus")
-    corpus = load_sentences(root.parent, fallback=False)
+    return load_sentences(root.parent, fallback=False)
+
+
+def test_shared_corpus_on_the_flat(flat, pipeline):
+    corpus = shared_corpus()
     teacher = SentenceTeacher(flat, corpus, pipeline=pipeline, seed=0)
     sizes = teacher.deck_sizes()
     assert sizes["toilet/restroom"] == 35  # every toilet image, shared ones included
@@ -343,11 +347,13 @@ def test_shared_corpus_on_the_flat_and_a_sigverse_home(flat, pipeline):
         teacher.answer(step % flat.n_candidates)
         ids[teacher.last_caption.image_id] += 1
     assert max(ids.values()) == 1  # no image twice in 100 answers
-    home = sigverse_root() / "3LDK_01"
-    if home.is_dir():
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            env = load_environment(home, mode="grid")
-        teacher = SentenceTeacher(env, corpus, pipeline=pipeline, seed=0)
-        assert teacher.deck_sizes()["closet"] == 5
-        assert teacher.answer(0)["words"]
+
+
+def test_shared_corpus_on_a_sigverse_home(sigverse_dir, pipeline):
+    corpus = shared_corpus()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = load_environment(sigverse_dir / "3LDK_01", mode="grid")
+    teacher = SentenceTeacher(env, corpus, pipeline=pipeline, seed=0)
+    assert teacher.deck_sizes()["closet"] == 5
+    assert teacher.answer(0)["words"]

@@ -29,6 +29,7 @@ import torch
 from planner_reference import (
     DTYPE,
     WORDS,
+    Flag,
     enumerated_state,
     filtered_state,
     observed_lengths,
@@ -79,8 +80,16 @@ def literal_entropy_now(model, state, weights, parameters: bool) -> float:
     return h_now
 
 
-def literal_utility(model, state, weights, x, *, assignment, parameters, weighting) -> float:
-    """``H_now − Σ_v W_v H_after(v)`` over the one-word utterances ``v``, in loops."""
+def one_word_utterances() -> list[dict]:
+    return [{"words": word[None]} for word in torch.eye(len(WORDS), dtype=DTYPE)]
+
+
+def literal_utility(
+    model, state, weights, x, *, assignment, parameters, weighting, support=None
+) -> float:
+    """``H_now − Σ_v W_v H_after(v)`` over the sampled modalities' joint values ``v``
+    (``support``: encoded values ``{name: [1, *event]}``; default the one-word utterances),
+    in loops."""
     R, L, K = state.n_ci.shape
     past = histories(state)
     h_now = literal_entropy_now(model, state, weights, parameters)
@@ -91,8 +100,8 @@ def literal_utility(model, state, weights, x, *, assignment, parameters, weighti
     else:
         outer = weights
     expected_after = 0.0
-    for word in torch.eye(len(WORDS), dtype=DTYPE):  # the one-word utterances
-        encoded = {**position, "words": word[None]}
+    for value in support or one_word_utterances():
+        encoded = {**position, **value}
         terms = model.log_joint(state.n_ci, state.stats, encoded).flatten(1)  # [R, L K]
         log_joint = torch.logsumexp(terms, -1)  # log p(x_a, v | Z^r)
         w_new = torch.softmax(weights.log() + log_joint, 0)
@@ -135,6 +144,33 @@ def test_exact_utility_is_the_literal_expected_entropy_drop(
         expected = literal_utility(model, state, weights, x, **options)
         assert float(per_observation[a]) == pytest.approx(expected, rel=1e-9, abs=1e-11)
         assert float(utilities[a]) == pytest.approx(4 * expected, rel=1e-9, abs=1e-11)
+
+
+@pytest.mark.parametrize("parameters", [True, False])
+@pytest.mark.parametrize("attach", ["C", "i"])
+def test_a_third_sampled_modality_enters_the_exact_utility(attach, parameters):
+    # A 0/1 flag (Beta prior per slot) heard with the words, on C or on i: the exact mode
+    # sums over every (word, flag) pair, and its parameter entropy enters like the words'.
+    model = tiny_model(extra=[Flag(attach=attach)])
+    observations, candidates = random_observations(4, N=6)
+    pf = ParticleFilter(model, 30, seed=3, dtype=DTYPE, ess_threshold=0.3)
+    for observation in observations:
+        pf.update({**observation, "flag": float(observation["words"] == [WORDS[0]])})
+    weights = pf.weights()
+    support = [
+        {**value, "flag": torch.tensor([flag], dtype=DTYPE)}
+        for value in one_word_utterances()
+        for flag in (0.0, 1.0)
+    ]
+    options = dict(assignment="marginal", parameters=parameters, weighting="paper")
+    planner = EntropyPlanner(4, mode="exact", normalise=True, **options)
+    chosen = candidates[CANDIDATE_INDICES]
+    got = planner.score(model, pf.state, {"position": chosen}, weights=weights).information_gain
+    for a, x in enumerate(chosen):
+        expected = literal_utility(model, pf.state, weights, x, support=support, **options)
+        assert float(got[a]) == pytest.approx(expected, rel=1e-9, abs=1e-11)
+    without = literal_utility(model, pf.state, weights, chosen[0], **options)  # words only
+    assert abs(without - float(got[0])) > 1e-3  # the flag's values and entropy count
 
 
 def test_the_paper_s_weights_are_the_state_s_own_by_default(weighted):

@@ -134,13 +134,15 @@ def test_sampled_assignment_has_the_marginal_parameter_entropy_in_expectation():
 
 def test_current_entropy_and_prior_change(small):
     model, state, weights, _ = small
-    groups = history_groups(state)
     h = EntropyPlanner().current_entropy(model, state, weights)
-    expected = (
-        grouped_entropy(groups[None], weights[None])[0]
-        + (weights * model.parameter_entropy(state.n_ci, state.stats)).sum()
-    )
-    assert float(h) == pytest.approx(float(expected), rel=1e-12)
+    mass = collections.defaultdict(float)  # the weights summed per distinct history
+    for r in range(state.num_particles):
+        history = tuple(state.concepts[r].tolist()) + tuple(state.positions[r].tolist())
+        mass[history] += float(weights[r])
+    assert len(mass) > 1
+    h_histories = -sum(p * math.log(p) for p in mass.values())
+    h_theta = float((weights * model.parameter_entropy(state.n_ci, state.stats)).sum())
+    assert float(h) == pytest.approx(h_histories + h_theta, rel=1e-12)
     change = prior_entropy_change(model, state.n_ci)
     r, l, k = 3, 1, 2
     bumped = state.n_ci[r].clone()
