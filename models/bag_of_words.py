@@ -98,8 +98,11 @@ class BagOfWords(Component):
             raise ValueError(f"{self.name}: expected a list of words, got {value!r}")
         counts: dict[str, int] = {}
         for word, count in items:
-            if not isinstance(word, str) or not word:
-                raise ValueError(f"{self.name}: every word must be a non-empty str, got {word!r}")
+            if not isinstance(word, str) or not word or word != word.strip():
+                raise ValueError(
+                    f"{self.name}: every word must be a non-empty str without spaces around it, "
+                    f"got {word!r}"
+                )
             if isinstance(count, bool) or not isinstance(count, int) or count < 0:
                 raise ValueError(
                     f"{self.name}: the count of {word!r} must be an int >= 0, got {count!r}"

@@ -82,9 +82,12 @@ class GaussianPosition(Component):
     # -- observations -------------------------------------------------------------------------
     def validate(self, value: Any) -> None:
         try:
-            array = np.asarray(value.cpu() if isinstance(value, Tensor) else value, dtype=float)
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"{self.name}: not a numeric position: {value!r}") from error
+            raw = np.asarray(value.cpu() if isinstance(value, Tensor) else value)
+        except (TypeError, ValueError):  # e.g. rows of different lengths
+            raw = np.asarray(None)
+        if raw.dtype.kind not in "iuf":  # numbers only: not "1.5" (text), True (bool)
+            raise ValueError(f"{self.name}: not a numeric position: {value!r}")
+        array = raw.astype(float)
         if array.shape != (self.dim,):
             raise ValueError(
                 f"{self.name}: expected a position of dimension {self.dim}, got shape "

@@ -28,6 +28,11 @@ BAD = [
     (dict(position=[0.0, 0.0], words="kitchen"), "list of words"),
     (dict(position=[0.0, 0.0], words={"a": -1}), ">= 0"),
     (dict(position=[0.0, 0.0], words=["new", ""]), "non-empty"),
+    (dict(position=[0.0, 0.0], words=["   "]), "without spaces around it"),
+    (dict(position=[0.0, 0.0], words=["new", " kitchen"]), "without spaces around it"),
+    (dict(position=["1", "2"], words=["a"]), "numeric"),
+    (dict(position=[True, False], words=["a"]), "numeric"),
+    (dict(position=[1e200, 0.0], words=["new"]), "zero probability"),  # no particle explains it
     (dict(position=[0.0, 0.0], smell=["x"]), "smell"),
 ]
 

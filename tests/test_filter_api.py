@@ -11,6 +11,7 @@ import pytest
 import torch
 
 from spcoae_torch.engine import ParticleFilter
+from spcoae_torch.engine import filter as filter_module
 from spcoae_torch.engine.concept_prior import ConceptPrior
 from spcoae_torch.engine.model import SpatialConceptModel
 from spcoae_torch.models.bag_of_words import BagOfWords
@@ -158,13 +159,28 @@ def test_the_device_is_the_one_asked_for():
     assert ParticleFilter(model(), 4).device == torch.device("cpu")
 
 
-def test_every_particle_at_zero_weight_is_an_error_naming_it():
-    """float32 and a point so far away that its density underflows under every slot."""
-    pf = ParticleFilter(model(), 4, dtype=torch.float32)
-    with pytest.raises(
-        FloatingPointError, match="^every particle has zero weight for this observation$"
-    ):
-        pf.update({"position": [1e30, -1e30]})
+@pytest.mark.parametrize("rejuvenate", [0, 1])
+def test_every_particle_at_zero_weight_is_an_error_that_changes_nothing(rejuvenate):
+    """A point so far away that its density underflows under every slot (float32 at 1e30,
+    float64 at 1e200), heard with a new word: the error names the observation, and the
+    particles, the vocabulary, the observation log and the generator are as before."""
+    for dtype, far in ((torch.float32, 1e30), (torch.float64, 1e200)):
+        pf = ParticleFilter(model(), 4, dtype=dtype, seed=2, rejuvenate=rejuvenate)
+        pf.update(OBSERVATIONS[0])
+        before = pf.state_dict()
+        with pytest.raises(ValueError, match=r"zero probability.*position=\[1e\+?\d+, -1e"):
+            pf.update({"position": [far, -far], "words": ["brand_new"]})
+        with pytest.raises(FloatingPointError):
+            pf.update({"position": [far, -far], "words": ["brand_new"]})
+        after = pf.state_dict()
+        assert "brand_new" not in pf.model.component("words").words
+        assert after["model"] == before["model"]
+        assert torch.equal(after["generator"], before["generator"])
+        for key, t in before["tensors"].items():
+            assert torch.equal(after["tensors"][key], t), key
+        if rejuvenate:
+            assert len(pf.observation_log) == 1
+        pf.update(OBSERVATIONS[1])  # and it learns on
 
 
 def test_a_checkpoint_restores_the_config_and_the_dtype():
@@ -226,3 +242,21 @@ def test_a_rejuvenating_checkpoint_restores_in_the_filter_s_dtype():
     floats = [t for t in other.observation_log.tensors().values() if torch.is_tensor(t)]
     floats = [t for t in floats if t.is_floating_point()]
     assert floats and all(t.dtype == torch.float32 for t in floats)
+
+
+def test_an_update_interrupted_during_its_rejuvenation_changes_nothing(monkeypatch):
+    """Ctrl-C inside the moves (the observation already logged for them): the filter is as it
+    was, so its checkpoint still holds as many observations as histories."""
+    pf = ParticleFilter(model(), 4, seed=2, rejuvenate=1, rejuvenate_every=1)
+    pf.update(OBSERVATIONS[0])
+    before = pf.state_dict()
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(filter_module, "rejuvenate", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        pf.update({"position": [0.4, 0.1], "words": ["hall"]})
+    assert len(pf.observation_log) == pf.state.num_observations == 1
+    assert pf.state_dict()["model"] == before["model"]
+    assert torch.equal(pf.state_dict()["generator"], before["generator"])

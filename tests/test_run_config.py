@@ -90,6 +90,12 @@ def test_bad_values_are_refused_naming_the_field(settings, message):
     [
         ("hyper.alpha=-1", "hyper.alpha must be > 0"),
         ("hyper.V0=[[1, 0]]", "hyper.V0 must be 2 x 2"),
+        ("hyper.V0=[[1, 0], [0, -1]]", "hyper.V0 must be symmetric positive definite"),
+        ("hyper.V0=[[1, 2], [0, 1]]", "hyper.V0 must be symmetric positive definite"),
+        ("hyper.V0=[[1, 0], [0, nan]]", r"hyper.V0\[1\]\[1\] must be a finite number"),
+        ("hyper.V0=[[1,0],[0,1", r"hyper.V0: '\[\[1,0\],\[0,1' is not a list"),
+        ("hyper.m0=[nan, 0]", r"hyper.m0\[0\] must be a finite number"),
+        ("hyper.m0=[0, 0, 0]", r"hyper.m0 must have 2 values \(x, y\)"),
         ("hyper.nu0=1", "hyper.nu0 must be > D - 1"),
         ("hyper.gama=1", "hyper has no key gama"),
         ("filter.resampling=best", "resampling must be one of"),

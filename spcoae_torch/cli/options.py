@@ -167,7 +167,13 @@ def sweep_of(args: argparse.Namespace) -> dict[str, Any]:
     ``threads``, ``device``, ``progress``, ``aggregate_only``, ``pictures``, ``settings``,
     ``density`` and :func:`backend_of`'s), after :func:`check_counts`, the backend's check and
     :func:`apply_data_root`: ``UserError`` before anything starts."""
+    from spcoae_torch.exploration.config import check_device
+
     check_counts(args)
+    try:
+        check_device(args.device)
+    except ValueError as error:
+        raise UserError(str(error)) from None
     backend = backend_of(args)
     apply_data_root(args)
     return {

@@ -44,6 +44,17 @@ from spcoae_torch.engine.resampling import get_resampler
 from spcoae_torch.models.base import Component
 
 
+class ZeroWeightError(ValueError, FloatingPointError):
+    """An observation that every particle gives probability zero (a ``ValueError``, as bad
+    input is, and a ``FloatingPointError``, as the underflow it is)."""
+
+
+def _summary(observation: Mapping[str, Any], width: int = 200) -> str:
+    """The observation as a short string for an error message."""
+    text = ", ".join(f"{name}={value!r}" for name, value in observation.items())
+    return text if len(text) <= width else text[: width - 3] + "..."
+
+
 @dataclass(frozen=True)
 class StepResult:
     """What one update did: ``log_increment`` of the evidence, ESS before resampling, and
@@ -195,13 +206,29 @@ class ParticleFilter:
 
     @torch.inference_mode()
     def update(self, observation: Mapping[str, Any]) -> StepResult:
-        """Learn one observation (Algorithm 1). Bad input raises ``ValueError`` unchanged.
+        """Learn one observation (Algorithm 1). Bad input raises ``ValueError`` and changes
+        nothing: neither the particles nor a vocabulary nor the generator (an observation that
+        no particle can explain, e.g. a position far off every map, has grown the vocabulary
+        and drawn from the generator before its weights are known: both are put back).
 
         Runs under ``torch.inference_mode`` (no autograd bookkeeping: 1.09-1.14x faster at
         R = 1000 in alternating runs, the same floats): the new state's tensors are inference
         tensors, which refuse in-place torch operations outside inference mode (the state is
         immutable anyway; the checkpoint's copies, :meth:`state_dict`, are ordinary tensors)."""
+        model_state, generator_state = self.model.state_dict(), self.generator.get_state()
+        logged = 0 if self.observation_log is None else len(self.observation_log)
         encoded = self.encode(observation)
+        try:
+            return self._learn(observation, encoded)
+        except BaseException:
+            self.model.load_state_dict(model_state)
+            self.generator.set_state(generator_state)
+            if self.observation_log is not None:
+                self.observation_log.truncate(logged)
+            raise
+
+    def _learn(self, observation: Mapping[str, Any], encoded: Encoded) -> StepResult:
+        """:meth:`update` once ``observation`` is encoded; on an error the caller rolls back."""
         before = self.state.log_evidence
         batched = {name: x.unsqueeze(0) for name, x in encoded.items()}  # [1, *event]: all
         concept, position, log_increment = self.model.sample_assignment(
@@ -209,7 +236,10 @@ class ParticleFilter:
         )
         log_weights = self.state.log_weights + log_increment
         if not torch.isfinite(log_weights).any():
-            raise FloatingPointError("every particle has zero weight for this observation")
+            raise ZeroWeightError(
+                "every particle gives this observation zero probability (its values are too far "
+                f"from anything the model can explain): {_summary(observation)}"
+            )
         weights = torch.softmax(log_weights, dim=0)
         ess = float(effective_sample_size(weights))
         resample = self.ess_threshold is None or ess < self.ess_threshold * self.num_particles

@@ -43,6 +43,11 @@ class ObservationLog:
         self.entries.append(dict(encoded))
         self._stacked = None
 
+    def truncate(self, n: int) -> None:
+        """Keep the first ``n`` observations (a failed update's rollback)."""
+        del self.entries[n:]
+        self._stacked = None
+
     def at(self, n: int, *, batched: bool = True) -> Encoded:
         """Observation ``n``'s values, ``[1, *event]`` (broadcast over particles) or
         ``[*event]`` with ``batched=False``; the modalities it lacks are left out."""

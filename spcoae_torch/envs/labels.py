@@ -183,8 +183,13 @@ def _read_places(
         said = place.get("words", [name])
         if isinstance(said, str):
             said = said.split()
-        if not isinstance(said, list) or not all(isinstance(w, str) for w in said):
-            raise LabelsError(f"{path}: places[{k}] ({name}): 'words' must be a list of strings")
+        if not isinstance(said, list) or not all(
+            isinstance(w, str) and w and w == w.strip() for w in said
+        ):
+            raise LabelsError(
+                f"{path}: places[{k}] ({name}): 'words' must be a list of non-empty strings "
+                f"without spaces around them, got {said!r}"
+            )
         try:
             pts = np.asarray(place.get("points", []), dtype=np.float64).reshape(-1, 2)
         except (TypeError, ValueError):

@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 import yaml
 
@@ -58,6 +59,15 @@ def _positive_int(value: Any, name: str, *, optional: bool = False) -> None:
         return
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"{name} must be a positive integer, got {value!r}")
+
+
+def check_device(device: Any) -> None:
+    """Raise ``ValueError`` unless ``device`` is ``cpu``, ``cuda`` or ``cuda:N`` and there."""
+    head, _, index = str(device).partition(":")
+    if head not in ("cpu", "cuda") or (index and not index.isdigit()) or (head == "cpu" and index):
+        raise ValueError(f"--device must be cpu, cuda or cuda:N, got {device!r}")
+    if head == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: no CUDA device is available here")
 
 
 def _number(value: Any, name: str, *, low: float = -math.inf, optional: bool = False) -> None:
@@ -138,8 +148,18 @@ class HyperConfig:
         _positive_int(self.K, "hyper.K")
         _positive_int(self.L, "hyper.L")
         dim = len(self.m0)
-        if dim < 1 or len(self.V0) != dim or any(len(row) != dim for row in self.V0):
+        if dim != 2:  # the positions are the map's (x, y)
+            raise ValueError(f"hyper.m0 must have 2 values (x, y), got {self.m0}")
+        for i, value in enumerate(self.m0):
+            _number(value, f"hyper.m0[{i}]")
+        if len(self.V0) != dim or any(len(row) != dim for row in self.V0):
             raise ValueError(f"hyper.V0 must be {dim} x {dim} like hyper.m0, got {self.V0}")
+        for i, row in enumerate(self.V0):
+            for j, value in enumerate(row):
+                _number(value, f"hyper.V0[{i}][{j}]")
+        scale = np.asarray(self.V0, dtype=float)
+        if not np.allclose(scale, scale.T) or np.linalg.eigvalsh(scale).min() <= 0:
+            raise ValueError(f"hyper.V0 must be symmetric positive definite, got {self.V0}")
         _number(self.nu0, "hyper.nu0")
         if self.nu0 <= dim - 1:
             raise ValueError(f"hyper.nu0 must be > D - 1 = {dim - 1}, got {self.nu0}")
@@ -262,18 +282,7 @@ class FilterConfig:
                 raise ValueError(
                     f"filter.ess_threshold must be in (0, 1], got {self.ess_threshold}"
                 )
-        head, _, index = str(self.device).partition(":")
-        if (
-            head not in ("cpu", "cuda")
-            or (index and not index.isdigit())
-            or (head == "cpu" and index)
-        ):
-            raise ValueError(f"--device must be cpu, cuda or cuda:N, got {self.device!r}")
-        if head == "cuda":
-            import torch
-
-            if not torch.cuda.is_available():
-                raise ValueError("--device cuda: no CUDA device is available here")
+        check_device(self.device)
 
 
 @dataclass(frozen=True)
@@ -487,8 +496,13 @@ def coerce(value: Any, hint: Any, name: str) -> Any:
                 errors.append(str(error))
         raise ValueError(errors[0] if len(errors) == 1 else f"{name}: {value!r} fits no type")
     if origin is tuple:
-        if isinstance(value, str):
-            value = [value] if args[:1] == (str,) else yaml.safe_load(value)
+        if isinstance(value, str) and args[:1] == (str,):
+            value = [value]
+        elif isinstance(value, str):
+            try:
+                value = yaml.safe_load(value)
+            except yaml.YAMLError:
+                raise ValueError(f"{name}: {value!r} is not a list (e.g. [1, 2])") from None
         if not isinstance(value, list | tuple):
             raise ValueError(f"{name} must be a list, got {value!r}")
         inner = args[0]

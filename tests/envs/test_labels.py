@@ -78,6 +78,8 @@ def test_no_labels_means_one_unlabelled_place(two_rooms):
         ("places:\n  - {name: a, points: [[9.0, 1.0]]}\n", r"\(9, 1\) of place 'a' lies off"),
         ("places:\n  - {name: a, points: [[1, 1]]}\n  - {name: a}\n", "repeated name"),
         ("places:\n  - {name: a, points: [[1, 1, 1]]}\n", "points"),
+        ('places:\n  - {name: a, words: ["  "], points: [[1, 1]]}\n', "without spaces"),
+        ('places:\n  - {name: a, words: [""], points: [[1, 1]]}\n', "non-empty strings"),
         ("image: rooms.png\nplaces:\n  - {name: a}\n", "rooms.png does not exist"),
     ],
 )

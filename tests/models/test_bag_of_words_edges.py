@@ -47,6 +47,9 @@ def test_bad_settings_are_refused_by_name(kw, message):
         ({"kitchen": True}, "the count of 'kitchen' must be an int >= 0"),
         ({"kitchen": 1.0}, "the count of 'kitchen' must be an int >= 0"),
         (["kitchen", ""], "every word must be a non-empty str"),
+        (["   "], "every word must be a non-empty str without spaces around it, got '   '"),
+        ([" kitchen "], "without spaces around it, got ' kitchen '"),
+        ({"kitchen\n": 1}, "without spaces around it, got 'kitchen"),
     ],
 )
 def test_bad_bags_are_refused_by_name(value, message):
