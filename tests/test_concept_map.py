@@ -193,6 +193,24 @@ def test_an_unknown_word_names_the_closest_known_ones(cmap):
         cmap.where([])
 
 
+@pytest.mark.parametrize(
+    ("query", "message"),
+    [
+        (lambda c: c.where("kitchen"), "where takes a list of words, got the string 'kitchen'"),
+        (lambda c: c.where([3]), r"where takes words \(strings\), got \[3\]"),
+        (lambda c: c.where(["kitchen"], top=-3), "top must be an int >= 1, got -3"),
+        (lambda c: c.where(["kitchen"], top=0), "top must be an int >= 1, got 0"),
+        (lambda c: c.what((1.0, 1.0), top=-1), "top must be an int >= 1, got -1"),
+        (lambda c: c.what((1.0, 1.0), top=True), "top must be an int >= 1, got True"),
+        (lambda c: c.what("ab"), "a position is two finite numbers"),
+        (lambda c: c.what((1.0, float("nan"))), "a position is two finite numbers"),
+    ],
+)
+def test_bad_queries_are_refused_by_name(cmap, query, message):
+    with pytest.raises(ConceptMapError, match=message):
+        query(cmap)
+
+
 @pytest.mark.parametrize("point", [(-0.1, 1.0), (4.0, 1.0), (1.0, 2.01), (1.0, -5.0)])
 def test_a_point_off_the_map_is_refused(cmap, point):
     with pytest.raises(OffMapError, match=r"is off the map \(x in \[0, 4\], y in \[0, 2\] m\)"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from pathlib import Path
 
 from spcoae_torch.cli.options import (
@@ -103,6 +104,10 @@ def run(args: argparse.Namespace) -> int:
     apply_data_root(args)
     if args.seeds is not None and args.seeds < 1:
         raise UserError(f"--seeds must be >= 1, got {args.seeds}")
+    if args.stop_below is not None and not math.isfinite(args.stop_below):
+        raise UserError(f"--stop-below must be a finite number, got {args.stop_below}")
+    if args.sentences is not None and not args.sentences.exists():  # named: no fallback
+        raise UserError(f"--sentences {args.sentences}: no such file or folder")
     options = dict(
         home=args.home,
         mode=args.mode,

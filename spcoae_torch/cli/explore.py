@@ -90,6 +90,10 @@ def run(args: argparse.Namespace) -> int:
     steps = getattr(args, "run:steps")
     if args.resume is not None:
         given = sorted(set(given_settings(args)) - {"--steps", "--teacher"})
+        if args.out is not None:  # the run stays in its own folder
+            given.append("--out")
+        if args.overwrite:
+            given.append("--overwrite")
         if given:
             raise UserError(
                 f"--resume continues a stored run with its own settings; drop {', '.join(given)}"

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from spcoae_torch.cli.options import document_path
 from spcoae_torch.exploration.learned import PARTICLES
 
 
@@ -20,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("run", metavar="RUN", help="the run folder")
     parser.add_argument(
         "--out",
-        type=Path,
+        type=document_path,
         help="the file to write: .yaml, or .json for the same document as JSON (default: "
         "RUN/concepts.yaml, or RUN/concepts-weighted.yaml with --particle weighted)",
     )

@@ -8,6 +8,41 @@ from typing import Any
 
 from spcoae_torch.errors import UserError
 
+#: The suffixes of a concept-map file (:func:`document_path`).
+DOCUMENT_SUFFIXES = (".yaml", ".yml", ".json")
+
+
+def picture_path(text: str) -> Path:
+    """``--out`` of a picture (argparse ``type``): a suffix matplotlib can write (``.png``,
+    ``.pdf``, ``.svg``, ...); its folder is made."""
+    from matplotlib.figure import Figure
+
+    path = Path(text)
+    formats = Figure().canvas.get_supported_filetypes()
+    if path.suffix.lower().lstrip(".") not in formats:
+        suffixes = ", ".join(f".{name}" for name in sorted(formats))
+        raise argparse.ArgumentTypeError(f"{text}: a picture's name ends in one of {suffixes}")
+    return _with_folder(path)
+
+
+def document_path(text: str) -> Path:
+    """``--out`` of a concept map (argparse ``type``): ``.yaml``/``.yml`` (YAML) or ``.json``;
+    its folder is made."""
+    path = Path(text)
+    if path.suffix.lower() not in DOCUMENT_SUFFIXES:
+        raise argparse.ArgumentTypeError(
+            f"{text}: a concept map's name ends in {', '.join(DOCUMENT_SUFFIXES)}"
+        )
+    return _with_folder(path)
+
+
+def _with_folder(path: Path) -> Path:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise argparse.ArgumentTypeError(f"{path}: cannot make its folder ({error})") from None
+    return path
+
 
 def add_threads(parser: argparse.ArgumentParser) -> None:
     """``--threads N|auto``: torch's CPU threads for this process (:mod:`spcoae_torch.threads`)."""

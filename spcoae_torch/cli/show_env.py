@@ -6,6 +6,7 @@ import argparse
 import warnings
 from pathlib import Path
 
+from spcoae_torch.cli.options import picture_path
 from spcoae_torch.envs import MODES
 from spcoae_torch.envs.loader import SPEC_HELP, load_environment
 
@@ -24,7 +25,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         nargs="?",
         default="default",
     )
-    parser.add_argument("--out", required=True, type=Path, help="the picture to write (PNG...)")
+    parser.add_argument(
+        "--out", required=True, type=picture_path, help="the picture to write (PNG...)"
+    )
     parser.add_argument(
         "--mode",
         choices=MODES,

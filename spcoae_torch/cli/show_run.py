@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from spcoae_torch.cli.options import picture_path
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add the ``show-run`` subcommand."""
@@ -19,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     parser.add_argument("run", metavar="RUN", help="the run folder")
     parser.add_argument("--step", type=int, help="the step N (default: the last logged)")
-    parser.add_argument("--out", type=Path, help="the picture (default: RUN/step-N.png)")
+    parser.add_argument("--out", type=picture_path, help="the picture (default: RUN/step-N.png)")
     parser.set_defaults(func=run)
 
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from spcoae_torch.cli.concepts_common import add_source, print_json
+from spcoae_torch.cli.options import picture_path
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -22,7 +22,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_source(parser)
     parser.add_argument("words", metavar="WORD", nargs="+", help="the words heard (a bag)")
     parser.add_argument("--top", type=int, default=5, help="candidates listed (%(default)s)")
-    parser.add_argument("--out", type=Path, help="also draw p(x | S) over the map (PNG...)")
+    parser.add_argument("--out", type=picture_path, help="also draw p(x | S) over the map (PNG...)")
     parser.set_defaults(func=run)
 
 

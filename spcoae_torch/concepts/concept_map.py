@@ -58,6 +58,12 @@ from spcoae_torch.envs.travel import snap_to_free
 BLOCK = 8192
 
 
+def _check_top(top: Any) -> None:
+    """``top`` (how many entries an answer lists) must be an int >= 1."""
+    if isinstance(top, bool) or not isinstance(top, int | np.integer) or top < 1:
+        raise ConceptMapError(f"top must be an int >= 1, got {top!r}")
+
+
 class UnknownWordError(ConceptMapError, KeyError):
     """A word the run never heard; :attr:`closest` lists the known words nearest to it."""
 
@@ -319,9 +325,14 @@ class ConceptMap:
         Raises:
             UnknownWordError: a word never heard; ConceptMapError: no word at all.
         """
+        if isinstance(words, str):
+            raise ConceptMapError(f"where takes a list of words, got the string {words!r}")
         words = list(words)
         if not words:
             raise ConceptMapError("where needs at least one word")
+        if not all(isinstance(word, str) for word in words):
+            raise ConceptMapError(f"where takes words (strings), got {words!r}")
+        _check_top(top)
         log_c = self.concept_log_posterior(words)
         omega = np.exp(log_c) @ self.phi
         mode = self._mode(omega)
@@ -330,7 +341,7 @@ class ConceptMap:
         log_goal = self._log_components(goal[None])[0] + _log(omega)
         log_cand = self._log_mixture(self.candidates, omega)
         p_cand = np.exp(log_cand - _logsumexp(log_cand))
-        best = np.argsort(-p_cand, kind="stable")[: max(int(top), 0)]
+        best = np.argsort(-p_cand, kind="stable")[:top]
         k = int(np.argmax(log_goal))
         return Where(
             words=words,
@@ -361,9 +372,14 @@ class ConceptMap:
         Raises:
             OffMapError: a position outside the map.
         """
-        xy = np.asarray(position, dtype=np.float64).reshape(-1)
-        if xy.shape != (2,) or not np.isfinite(xy).all():
-            raise OffMapError(f"a position is two finite numbers (x, y), got {list(position)}")
+        if top is not None:
+            _check_top(top)
+        try:
+            xy = np.asarray(position, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError):
+            xy = np.empty(0)
+        if xy.shape != (2,) or not np.isfinite(xy).all() or isinstance(position, str):
+            raise OffMapError(f"a position is two finite numbers (x, y), got {position!r}")
         if not self._frame.contains(xy):
             x0, x1, y0, y1 = self._bounds()
             raise OffMapError(

@@ -138,6 +138,8 @@ class RunFolder:
 
     def __init__(self, path: str | Path) -> None:
         self.path = Path(path)
+        if self.path.exists() and not self.path.is_dir():
+            raise UserError(f"{self.path} is a file, not a run folder")
 
     def holds_a_run(self) -> bool:
         return (self.path / CONFIG).exists() or (self.path / LOG).exists()
