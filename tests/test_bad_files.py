@@ -151,6 +151,7 @@ MAP_CASES = {
     ),
     "threshold text": Case(fields(free_thresh="low"), "free_thresh must be a finite number"),
     "image missing": Case(fields(image="nowhere.pgm"), "nowhere.pgm does not exist"),
+    "image a folder": Case(fields(image="."), "is a folder, not an image"),
     "image not a name": Case(fields(image="42"), "'image' must be a file name"),
     "negate 2": Case(fields(negate="2"), "negate must be 0 or 1"),
     "negate text": Case(fields(negate="maybe"), "negate must be 0 or 1"),

@@ -34,6 +34,7 @@ BAD = [
     (dict(position=[True, False], words=["a"]), "numeric"),
     (dict(position=[1e200, 0.0], words=["new"]), "zero probability"),  # no particle explains it
     (dict(position=[0.0, 0.0], smell=["x"]), "smell"),
+    ({}, r"an observation holds at least one of the modalities \['position', 'words'\]"),
 ]
 
 
@@ -66,6 +67,9 @@ def test_word_counts_are_accepted(pf):
         (dict(num_particles=0), "num_particles"),
         (dict(resampling="magic"), "magic"),
         (dict(ess_threshold=1.5), "ess_threshold"),
+        (dict(seed="abc"), "seed must be an int, got 'abc'"),
+        (dict(seed=True), "seed must be an int, got True"),
+        (dict(device="gpu"), "device must be a torch device"),
     ],
 )
 def test_bad_filter_options(kwargs, message):

@@ -4,6 +4,7 @@ docs/testing.md): each step's ``StepResult``, the ESS and resampling decision, `
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -260,3 +261,35 @@ def test_an_update_interrupted_during_its_rejuvenation_changes_nothing(monkeypat
     assert len(pf.observation_log) == pf.state.num_observations == 1
     assert pf.state_dict()["model"] == before["model"]
     assert torch.equal(pf.state_dict()["generator"], before["generator"])
+
+
+def _damaged(state, key, value):
+    state = copy.deepcopy(state)
+    if value is None:
+        del state["tensors"][key]
+    else:
+        state["tensors"][key] = value
+    return state
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "message"),
+    [
+        ("n_ci", torch.zeros(8, 3, 3), r"n_ci is \(8, 3, 3\), expected \(8, 3, 4\)"),
+        ("n_ci", torch.full((8, 3, 4), 0.5), "not whole numbers >= 0"),
+        ("log_weights", torch.full((8,), float("nan")), r"log_weights must be \[8\] and not NaN"),
+        ("log_evidence", torch.tensor(float("inf")), "log_evidence is not finite"),
+        ("stats.position.sum_x", None, r"statistics of 'position' are \['n', 'sum_xx'\]"),
+        ("stats.position.sum_x", torch.zeros(8, 2), r"position.sum_x is \(8, 2\), expected"),
+    ],
+)
+def test_a_checkpoint_whose_tensors_do_not_fit_is_refused_by_name(key, value, message):
+    pf = ParticleFilter(model(), 8, seed=1)
+    pf.update(OBSERVATIONS[0])
+    state = pf.state_dict()
+    other = ParticleFilter(model(), 8, seed=2)
+    before = other.state_dict()
+    with pytest.raises(ValueError, match=message):
+        other.load_state_dict(_damaged(state, key, value))
+    for name, t in other.state_dict()["tensors"].items():  # nothing was loaded
+        assert torch.equal(t, before["tensors"][name]), name

@@ -159,7 +159,12 @@ class ParticleFilter:
         self.resampling = resampling
         self._resample = get_resampler(resampling)
         self.ess_threshold = ess_threshold
-        self.device = torch.device(device) if device is not None else torch.device("cpu")
+        if isinstance(seed, bool) or not isinstance(seed, int):
+            raise ValueError(f"seed must be an int, got {seed!r}")
+        try:
+            self.device = torch.device(device) if device is not None else torch.device("cpu")
+        except (RuntimeError, TypeError) as error:
+            raise ValueError(f"device must be a torch device (cpu, cuda, ...): {error}") from None
         self.dtype = dtype
         self.generator = torch.Generator(device=self.device)
         self.generator.manual_seed(seed)
@@ -275,6 +280,37 @@ class ParticleFilter:
             rejuvenated=rejuvenated,
         )
 
+    def _check_loaded(self, loaded: ParticleState, num_particles: int) -> None:
+        """Raise ``ValueError`` naming the first tensor of a loaded state that does not fit
+        the model: counts ``[R, L, K]`` of whole numbers >= 0, finite log weights ``[R]`` and
+        log evidence, each component's statistics with the keys, dimensions and ``[R, S]``
+        leading sizes of its empty ones (the trailing sizes may grow, as a vocabulary)."""
+        R, L, K = num_particles, self.model.L, self.model.K
+        n_ci = loaded.n_ci
+        if tuple(n_ci.shape) != (R, L, K):
+            raise ValueError(f"checkpoint's n_ci is {tuple(n_ci.shape)}, expected {(R, L, K)}")
+        if not bool(((n_ci >= 0) & (n_ci == n_ci.round())).all()):
+            raise ValueError("checkpoint's n_ci holds counts that are not whole numbers >= 0")
+        weights = loaded.log_weights
+        if tuple(weights.shape) != (R,) or weights.isnan().any() or not weights.isfinite().any():
+            raise ValueError(f"checkpoint's log_weights must be [{R}] and not NaN")
+        if not bool(loaded.log_evidence.isfinite()):
+            raise ValueError("checkpoint's log_evidence is not finite")
+        empty = self.model.init_state(R, device=self.device, dtype=self.dtype).stats
+        for name, stats in empty.items():
+            got = loaded.stats.get(name, {})
+            if sorted(got) != sorted(stats):
+                expected = sorted(stats)
+                raise ValueError(
+                    f"checkpoint's statistics of {name!r} are {sorted(got)}, expected {expected}"
+                )
+            for key, t in stats.items():
+                shape = tuple(got[key].shape)
+                if len(shape) != t.dim() or shape[:2] != tuple(t.shape[:2]):
+                    raise ValueError(
+                        f"checkpoint's {name}.{key} is {shape}, expected {tuple(t.shape)}"
+                    )
+
     # -- what was learned ----------------------------------------------------------------------
     def posterior_means(self) -> dict[str, Tensor]:
         """Θ per particle: ``pi [R, L]``, ``phi [R, L, K]`` and the components' means."""
@@ -329,6 +365,7 @@ class ParticleFilter:
                 for k, t in state["tensors"].items()
             }
             particle_state = ParticleState.from_tensors(tensors)
+            self._check_loaded(particle_state, int(config["num_particles"]))
             generator_state = state["generator"]
             rejuvenation = Rejuvenation(
                 int(config.get("rejuvenate", 0)),

@@ -255,6 +255,8 @@ def _image_path(meta: Mapping[str, Any], yaml_path: Path) -> Path:
     path = Path(image.strip())
     if not path.is_absolute():
         path = yaml_path.parent / path
+    if path.is_dir():
+        raise MapError(f"{yaml_path}: the map image {path} is a folder, not an image")
     if not path.is_file():
         raise MapError(f"{yaml_path}: the map image {path} does not exist")
     return path

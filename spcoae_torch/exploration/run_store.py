@@ -236,14 +236,15 @@ class RunFolder:
         os.fsync(fd)
         return True
 
-    def config(self) -> dict[str, Any]:
+    def config(self, *, resuming: bool = False) -> dict[str, Any]:
+        """The run's ``config.json``; ``resuming``: the error says how to start it again."""
         try:
             return json.loads((self.path / CONFIG).read_text())
         except FileNotFoundError:
             never = " (it was stopped before it started: start it again without --resume)"
             raise UserError(
-                f"{self.path} holds no run to resume (no {CONFIG})"
-                + (never if self.path.is_dir() else "")
+                f"{self.path} holds no run (no {CONFIG})"
+                + (never if resuming and self.path.is_dir() else "")
             ) from None
         except json.JSONDecodeError as error:
             raise UserError(f"{self.path / CONFIG} is corrupt: {error}") from None

@@ -213,7 +213,7 @@ def explore(
     lock = None
     try:
         if resume:
-            stored = folder.config()  # no folder, no run: nothing to lock
+            stored = folder.config(resuming=True)  # no folder, no run: nothing to lock
             lock = folder.lock()
             config, changes = _resumed_config(stored, config, steps, switch_teacher)
         else:
