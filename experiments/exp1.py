@@ -16,7 +16,6 @@ each) and everything :func:`spcoae_torch.experiments.aggregate.aggregate` writes
 
 from __future__ import annotations
 
-import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -24,7 +23,13 @@ from typing import Any
 from spcoae_torch.errors import UserError
 from spcoae_torch.experiments.aggregate import aggregate
 from spcoae_torch.experiments.ceiling import DEFAULT_CEILING, CeilingSettings
-from spcoae_torch.experiments.homes import PAPERS_DENSITY, Density, Home, resolve_homes
+from spcoae_torch.experiments.homes import (
+    PAPERS_DENSITY,
+    Density,
+    Home,
+    check_homes,
+    resolve_homes,
+)
 from spcoae_torch.experiments.methods import PAPER_METHODS, Method, parse_methods
 from spcoae_torch.experiments.runner import Run, run_folder
 from spcoae_torch.experiments.sweep import run_sweep
@@ -146,7 +151,7 @@ def run_exp1(
         backend=backend,
         address=address,
         gpus_per_run=gpus_per_run,
-        before_runs=lambda: _check_homes(home_list, mode, density),
+        before_runs=lambda: check_homes(home_list, mode, density),
     )
     return aggregate(
         results,
@@ -167,19 +172,3 @@ def as_methods(methods: str | Sequence[str] | Sequence[Method]) -> list[Method]:
     if all(isinstance(m, Method) for m in methods):
         return list(methods)  # type: ignore[arg-type]
     return parse_methods([str(m) for m in methods])
-
-
-def _check_homes(homes: Sequence[Home], mode: str, density: Density) -> None:
-    """Load every home once here, so that a bad spec fails before any run starts and each
-    home's warnings (candidates left out) are shown once."""
-    from spcoae_torch.envs import EnvError, load_environment
-
-    for home in homes:
-        try:
-            with warnings.catch_warnings():
-                warnings.simplefilter("default")
-                load_environment(
-                    home.spec, mode=mode, spacing=density.spacing, clearance=density.clearance
-                )
-        except EnvError as error:
-            raise UserError(f"home {home.name}: {error}") from None

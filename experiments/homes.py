@@ -13,12 +13,14 @@ from __future__ import annotations
 
 import re
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from spcoae_torch.envs import (
     DEFAULT_CLEARANCE,
     DEFAULT_SPACING,
+    EnvError,
     Environment,
     EnvironmentWarning,
     home_folders,
@@ -109,3 +111,17 @@ def quiet_environment(
         return load_environment(
             spec, mode=mode, spacing=density.spacing, clearance=density.clearance
         )
+
+
+def check_homes(homes: Sequence[Home], mode: str, density: Density) -> None:
+    """Load every home once, so that a bad spec fails before any run starts (a ``UserError``
+    naming the home) and each home's warnings (candidates left out) are shown once."""
+    for home in homes:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("default")
+                load_environment(
+                    home.spec, mode=mode, spacing=density.spacing, clearance=density.clearance
+                )
+        except EnvError as error:
+            raise UserError(f"home {home.name}: {error}") from None

@@ -43,6 +43,7 @@ from spcoae_torch.experiments.homes import (  # noqa: E402
     PAPERS_DENSITY,
     Density,
     Home,
+    check_homes,
     quiet_environment,
     safe_name,
 )
@@ -323,6 +324,7 @@ def run_prelim(
         backend=backend,
         address=address,
         gpus_per_run=gpus_per_run,
+        before_runs=lambda: check_homes(homes, mode, density),
     )
     return aggregate_prelim(
         results, letters, homes[0], out, mode=mode, pictures=pictures, density=density

@@ -44,8 +44,8 @@ def run_sweep(
         aggregate_only: run nothing (and check no backend): only read back what is finished.
         workers, threads, progress, backend, address, gpus_per_run: as for
             :func:`~spcoae_torch.experiments.runner.run_all`.
-        before_runs: called after ``plan.json`` is written and before any run starts (also
-            with ``aggregate_only``), e.g. to load every home once.
+        before_runs: called before ``plan.json`` is written and any run starts (also with
+            ``aggregate_only``), e.g. to load every home once: its error leaves no folder.
 
     Raises:
         UserError: a folder holding other settings, or no finished run to aggregate.
@@ -55,10 +55,10 @@ def run_sweep(
         check_backend(backend, address, gpus_per_run)  # e.g. Ray not installed: say how
     for run in runs:
         status(run)  # a folder holding other settings is refused before anything is written
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
     if before_runs is not None:
         before_runs()
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "plan.json").write_text(json.dumps(plan, indent=2) + "\n", encoding="utf-8")
     if not aggregate_only:
         run_all(
             runs,

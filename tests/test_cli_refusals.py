@@ -49,6 +49,8 @@ def test_a_file_where_a_run_folder_is_expected(tmp_path, capsys):
         ),
         (["prelim", "--device", "gpu", "--out", "{tmp}/p"], "--device must be cpu, cuda or"),
         (["explore", "--resume", "{tmp}/run", "--out", "{tmp}/other"], "drop --out"),
+        (["exp1", "--homes", "{tmp}/none", "--out", "{tmp}/e1"], "home none: unknown environment"),
+        (["prelim", "--home", "nosuch", "--out", "{tmp}/p"], "home nosuch: unknown environment"),
     ],
 )
 def test_bad_options_name_what_was_wrong(tmp_path, capsys, argv, message):
