@@ -63,6 +63,7 @@ def write_document(path: str | Path, document: Mapping[str, Any]) -> Path:
         text = json.dumps(plain(document), ensure_ascii=False, indent=1) + "\n"
     else:
         text = _yaml_text(document)
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(text, encoding="utf-8")
     tmp.replace(path)

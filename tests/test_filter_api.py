@@ -245,22 +245,47 @@ def test_a_rejuvenating_checkpoint_restores_in_the_filter_s_dtype():
     assert floats and all(t.dtype == torch.float32 for t in floats)
 
 
-def test_an_update_interrupted_during_its_rejuvenation_changes_nothing(monkeypatch):
-    """Ctrl-C inside the moves (the observation already logged for them): the filter is as it
-    was, so its checkpoint still holds as many observations as histories."""
+def interrupt(*args, **kwargs):
+    raise KeyboardInterrupt
+
+
+@pytest.mark.parametrize(
+    "where",
+    [
+        "rejuvenate",  # inside the moves, the observation already logged for them
+        "observed",  # the components' hooks, after the new particles were made
+        "encode",  # the encoding, once the words have grown the vocabulary
+    ],
+)
+def test_an_interrupted_update_changes_nothing(monkeypatch, where):
+    """Ctrl-C anywhere inside an update: the filter is as it was (particles, vocabulary,
+    lengths, observation log, generator), so its checkpoint loads and the run goes on."""
     pf = ParticleFilter(model(), 4, seed=2, rejuvenate=1, rejuvenate_every=1)
     pf.update(OBSERVATIONS[0])
     before = pf.state_dict()
+    if where == "rejuvenate":
+        monkeypatch.setattr(filter_module, "rejuvenate", interrupt)
+    elif where == "observed":
+        monkeypatch.setattr(pf.model.component("words"), "observed", interrupt)
+    else:
+        words = pf.model.component("words")
+        grow = words.encode
 
-    def interrupted(*args, **kwargs):
-        raise KeyboardInterrupt
+        def grown_then_interrupted(*args, **kwargs):
+            grow(*args, **kwargs)
+            raise KeyboardInterrupt
 
-    monkeypatch.setattr(filter_module, "rejuvenate", interrupted)
+        monkeypatch.setattr(words, "encode", grown_then_interrupted)
     with pytest.raises(KeyboardInterrupt):
-        pf.update({"position": [0.4, 0.1], "words": ["hall"]})
+        pf.update({"words": ["hall"], "position": [0.4, 0.1]})
+    after = pf.state_dict()
     assert len(pf.observation_log) == pf.state.num_observations == 1
-    assert pf.state_dict()["model"] == before["model"]
-    assert torch.equal(pf.state_dict()["generator"], before["generator"])
+    assert after["model"] == before["model"] and "hall" not in pf.model.component("words").words
+    assert torch.equal(after["generator"], before["generator"])
+    assert after["tensors"].keys() == before["tensors"].keys()
+    for key, t in before["tensors"].items():
+        assert torch.equal(after["tensors"][key], t), key
+    ParticleFilter(model(), 4, rejuvenate=1).load_state_dict(after)
 
 
 def _damaged(state, key, value):
@@ -277,7 +302,9 @@ def _damaged(state, key, value):
     [
         ("n_ci", torch.zeros(8, 3, 3), r"n_ci is \(8, 3, 3\), expected \(8, 3, 4\)"),
         ("n_ci", torch.full((8, 3, 4), 0.5), "not whole numbers >= 0"),
-        ("log_weights", torch.full((8,), float("nan")), r"log_weights must be \[8\] and not NaN"),
+        ("log_weights", torch.full((8,), float("nan")), r"log_weights must be \[8\], not NaN"),
+        ("log_weights", torch.full((8,), -math.inf), "not all -inf"),
+        ("stats.words.counts", torch.zeros(8, 3, 5), r"words.counts is \(8, 3, 5\), expected"),
         ("log_evidence", torch.tensor(float("inf")), "log_evidence is not finite"),
         ("stats.position.sum_x", None, r"statistics of 'position' are \['n', 'sum_xx'\]"),
         ("stats.position.sum_x", torch.zeros(8, 2), r"position.sum_x is \(8, 2\), expected"),

@@ -106,8 +106,13 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--seeds must be >= 1, got {args.seeds}")
     if args.stop_below is not None and not math.isfinite(args.stop_below):
         raise UserError(f"--stop-below must be a finite number, got {args.stop_below}")
-    if args.sentences is not None and not args.sentences.exists():  # named: no fallback
-        raise UserError(f"--sentences {args.sentences}: no such file or folder")
+    if args.sentences is not None:  # named: never replaced by the built-in sentences
+        from spcoae_torch.language.sentences import SentenceError, load_sentences
+
+        try:
+            load_sentences(args.sentences, fallback=False)
+        except SentenceError as error:
+            raise UserError(f"--sentences: {error}") from None
     options = dict(
         home=args.home,
         mode=args.mode,

@@ -14,7 +14,7 @@ DOCUMENT_SUFFIXES = (".yaml", ".yml", ".json")
 
 def picture_path(text: str) -> Path:
     """``--out`` of a picture (argparse ``type``): a suffix matplotlib can write (``.png``,
-    ``.pdf``, ``.svg``, ...); its folder is made."""
+    ``.pdf``, ``.svg``, ...); the command makes its folder when it writes it."""
     from matplotlib.figure import Figure
 
     path = Path(text)
@@ -22,26 +22,24 @@ def picture_path(text: str) -> Path:
     if path.suffix.lower().lstrip(".") not in formats:
         suffixes = ", ".join(f".{name}" for name in sorted(formats))
         raise argparse.ArgumentTypeError(f"{text}: a picture's name ends in one of {suffixes}")
-    return _with_folder(path)
+    return path
 
 
 def document_path(text: str) -> Path:
-    """``--out`` of a concept map (argparse ``type``): ``.yaml``/``.yml`` (YAML) or ``.json``;
-    its folder is made."""
+    """``--out`` of a concept map (argparse ``type``): ``.yaml``/``.yml`` (YAML) or ``.json``
+    (its folder is made when it is written)."""
     path = Path(text)
     if path.suffix.lower() not in DOCUMENT_SUFFIXES:
         raise argparse.ArgumentTypeError(
             f"{text}: a concept map's name ends in {', '.join(DOCUMENT_SUFFIXES)}"
         )
-    return _with_folder(path)
-
-
-def _with_folder(path: Path) -> Path:
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-    except OSError as error:
-        raise argparse.ArgumentTypeError(f"{path}: cannot make its folder ({error})") from None
     return path
+
+
+def save_figure(figure: Any, path: Path, **options: Any) -> None:
+    """``figure.savefig(path)`` into a folder made if need be."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path, **options)
 
 
 def add_threads(parser: argparse.ArgumentParser) -> None:

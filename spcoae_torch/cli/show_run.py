@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from spcoae_torch.cli.options import picture_path
+from spcoae_torch.cli.options import picture_path, save_figure
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     )
     out = args.out if args.out is not None else Path(args.run) / f"step-{n}.png"
     figure = learned_figure(explorer, title)
-    figure.savefig(out, dpi=110)
+    save_figure(figure, out, dpi=110)
     plt.close(figure)
     print(line)
     print(

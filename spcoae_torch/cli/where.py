@@ -6,7 +6,7 @@ import argparse
 import sys
 
 from spcoae_torch.cli.concepts_common import add_source, print_json
-from spcoae_torch.cli.options import picture_path
+from spcoae_torch.cli.options import picture_path, save_figure
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -39,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
         from spcoae_torch.concepts.pictures import where_figure
 
         figure = where_figure(concept_map, answer)
-        figure.savefig(args.out, dpi=110)
+        save_figure(figure, args.out, dpi=110)
         plt.close(figure)
         print(f"wrote {args.out}", file=sys.stderr)
     return 0

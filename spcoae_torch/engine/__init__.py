@@ -5,7 +5,8 @@
 - :class:`SpatialConceptModel`: the prior composed with the components (``models``).
 - :class:`ParticleState`: every particle at once, the particle dimension leading.
 - :class:`ParticleFilter`: Algorithm 1 (sample, weight, resample); :data:`RESAMPLERS`;
-  optional resample-move rejuvenation (:mod:`.rejuvenation`).
+  optional resample-move rejuvenation (:mod:`.rejuvenation`); :class:`ZeroWeightError`, an
+  observation no particle can explain.
 - :class:`GibbsSampler`: the batch posterior of a whole data set (collapsed Gibbs with
   split-merge moves, :mod:`.gibbs`), and :func:`log_joint`, the collapsed p(C, i, X).
 - :func:`paper_model`: position + words, as in the paper.
@@ -13,7 +14,7 @@
 
 from spcoae_torch.engine.concept_prior import ConceptPrior
 from spcoae_torch.engine.factory import paper_model
-from spcoae_torch.engine.filter import ParticleFilter, StepResult
+from spcoae_torch.engine.filter import ParticleFilter, StepResult, ZeroWeightError
 from spcoae_torch.engine.gibbs import GibbsSampler, log_joint
 from spcoae_torch.engine.hyperparams import Hyperparameters
 from spcoae_torch.engine.model import SpatialConceptModel
@@ -29,6 +30,7 @@ __all__ = [
     "ParticleState",
     "SpatialConceptModel",
     "StepResult",
+    "ZeroWeightError",
     "get_resampler",
     "log_joint",
     "paper_model",

@@ -21,6 +21,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -159,7 +160,7 @@ class ParticleFilter:
         self.resampling = resampling
         self._resample = get_resampler(resampling)
         self.ess_threshold = ess_threshold
-        if isinstance(seed, bool) or not isinstance(seed, int):
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
             raise ValueError(f"seed must be an int, got {seed!r}")
         try:
             self.device = torch.device(device) if device is not None else torch.device("cpu")
@@ -167,7 +168,7 @@ class ParticleFilter:
             raise ValueError(f"device must be a torch device (cpu, cuda, ...): {error}") from None
         self.dtype = dtype
         self.generator = torch.Generator(device=self.device)
-        self.generator.manual_seed(seed)
+        self.generator.manual_seed(int(seed))
         self.rejuvenation = Rejuvenation(
             rejuvenate, rejuvenate_window, rejuvenate_every, rejuvenate_split_merge
         )
@@ -220,20 +221,22 @@ class ParticleFilter:
         R = 1000 in alternating runs, the same floats): the new state's tensors are inference
         tensors, which refuse in-place torch operations outside inference mode (the state is
         immutable anyway; the checkpoint's copies, :meth:`state_dict`, are ordinary tensors)."""
-        model_state, generator_state = self.model.state_dict(), self.generator.get_state()
+        particles, model_state = self.state, self.model.state_dict()  # the state is immutable
+        generator_state = self.generator.get_state()
         logged = 0 if self.observation_log is None else len(self.observation_log)
-        encoded = self.encode(observation)
         try:
-            return self._learn(observation, encoded)
+            return self._learn(observation)
         except BaseException:
+            self.state = particles
             self.model.load_state_dict(model_state)
             self.generator.set_state(generator_state)
             if self.observation_log is not None:
                 self.observation_log.truncate(logged)
             raise
 
-    def _learn(self, observation: Mapping[str, Any], encoded: Encoded) -> StepResult:
-        """:meth:`update` once ``observation`` is encoded; on an error the caller rolls back."""
+    def _learn(self, observation: Mapping[str, Any]) -> StepResult:
+        """:meth:`update` itself; on an error the caller rolls back."""
+        encoded = self.encode(observation)
         before = self.state.log_evidence
         batched = {name: x.unsqueeze(0) for name, x in encoded.items()}  # [1, *event]: all
         concept, position, log_increment = self.model.sample_assignment(
@@ -280,11 +283,15 @@ class ParticleFilter:
             rejuvenated=rejuvenated,
         )
 
-    def _check_loaded(self, loaded: ParticleState, num_particles: int) -> None:
+    def _check_loaded(
+        self, loaded: ParticleState, num_particles: int, model_state: Mapping[str, Any]
+    ) -> None:
         """Raise ``ValueError`` naming the first tensor of a loaded state that does not fit
-        the model: counts ``[R, L, K]`` of whole numbers >= 0, finite log weights ``[R]`` and
-        log evidence, each component's statistics with the keys, dimensions and ``[R, S]``
-        leading sizes of its empty ones (the trailing sizes may grow, as a vocabulary)."""
+        the model with the checkpoint's non-particle state ``model_state`` (its vocabulary):
+        counts ``[R, L, K]`` of whole numbers >= 0, log weights ``[R]`` and a log evidence
+        that are not NaN, each component's statistics with the keys, dimensions and ``[R,
+        S]`` sizes of its empty ones and trailing sizes no larger (a bag of words' counts
+        may hold fewer words than its vocabulary: they are padded when read)."""
         R, L, K = num_particles, self.model.L, self.model.K
         n_ci = loaded.n_ci
         if tuple(n_ci.shape) != (R, L, K):
@@ -293,10 +300,15 @@ class ParticleFilter:
             raise ValueError("checkpoint's n_ci holds counts that are not whole numbers >= 0")
         weights = loaded.log_weights
         if tuple(weights.shape) != (R,) or weights.isnan().any() or not weights.isfinite().any():
-            raise ValueError(f"checkpoint's log_weights must be [{R}] and not NaN")
+            raise ValueError(f"checkpoint's log_weights must be [{R}], not NaN, not all -inf")
         if not bool(loaded.log_evidence.isfinite()):
             raise ValueError("checkpoint's log_evidence is not finite")
-        empty = self.model.init_state(R, device=self.device, dtype=self.dtype).stats
+        current = self.model.state_dict()
+        self.model.load_state_dict(model_state)
+        try:  # the shapes only: no memory
+            empty = self.model.init_state(R, device=torch.device("meta"), dtype=self.dtype).stats
+        finally:
+            self.model.load_state_dict(current)
         for name, stats in empty.items():
             got = loaded.stats.get(name, {})
             if sorted(got) != sorted(stats):
@@ -305,8 +317,12 @@ class ParticleFilter:
                     f"checkpoint's statistics of {name!r} are {sorted(got)}, expected {expected}"
                 )
             for key, t in stats.items():
-                shape = tuple(got[key].shape)
-                if len(shape) != t.dim() or shape[:2] != tuple(t.shape[:2]):
+                shape, full = tuple(got[key].shape), tuple(t.shape)
+                if (
+                    len(shape) != len(full)
+                    or shape[:2] != full[:2]
+                    or any(a > b for a, b in zip(shape[2:], full[2:], strict=True))
+                ):
                     raise ValueError(
                         f"checkpoint's {name}.{key} is {shape}, expected {tuple(t.shape)}"
                     )
@@ -365,7 +381,7 @@ class ParticleFilter:
                 for k, t in state["tensors"].items()
             }
             particle_state = ParticleState.from_tensors(tensors)
-            self._check_loaded(particle_state, int(config["num_particles"]))
+            self._check_loaded(particle_state, int(config["num_particles"]), state["model"])
             generator_state = state["generator"]
             rejuvenation = Rejuvenation(
                 int(config.get("rejuvenate", 0)),

@@ -75,7 +75,8 @@ def _number(value: Any, name: str, *, low: float = -math.inf, optional: bool = F
         return
     ok = not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
     if not ok or value < low:
-        raise ValueError(f"{name} must be a finite number >= {low:g}, got {value!r}")
+        bound = f" >= {low:g}" if low > -math.inf else ""
+        raise ValueError(f"{name} must be a finite number{bound}, got {value!r}")
 
 
 @dataclass(frozen=True)
