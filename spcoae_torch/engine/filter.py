@@ -221,6 +221,11 @@ class ParticleFilter:
         R = 1000 in alternating runs, the same floats): the new state's tensors are inference
         tensors, which refuse in-place torch operations outside inference mode (the state is
         immutable anyway; the checkpoint's copies, :meth:`state_dict`, are ordinary tensors)."""
+        if isinstance(observation, Mapping) and not observation:  # the prior alone: no step
+            raise ValueError(
+                f"an observation holds at least one of the modalities {self.model.names}, got "
+                f"{observation!r}"
+            )
         particles, model_state = self.state, self.model.state_dict()  # the state is immutable
         generator_state = self.generator.get_state()
         logged = 0 if self.observation_log is None else len(self.observation_log)

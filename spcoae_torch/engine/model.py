@@ -74,11 +74,8 @@ class SpatialConceptModel:
     # -- observations --------------------------------------------------------------------------
     def validate(self, observation: Mapping[str, Any]) -> None:
         """Raise ``ValueError`` naming what is wrong with ``observation``; change nothing."""
-        if not isinstance(observation, Mapping) or not observation:
-            raise ValueError(
-                f"an observation holds at least one of the modalities {self.names}, got "
-                f"{observation!r}"
-            )
+        if not isinstance(observation, Mapping):
+            raise ValueError(f"an observation maps modality names to values, got {observation!r}")
         unknown = sorted(set(observation) - set(self.names))
         if unknown:
             raise ValueError(
