@@ -211,6 +211,20 @@ def test_deleting_a_refused_checkpoint_replays_the_log(tmp_path):
     assert candidates(folder) == candidates(whole)
 
 
+def test_a_log_shorter_than_the_checkpoint_says_how_to_go_on(tmp_path):
+    # A log cut by hand behind its checkpoint: the message gives both ways, and the second
+    # (delete the checkpoint) replays the log and takes the lost step again.
+    whole = run(tmp_path, "whole", steps=4)
+    folder = run(tmp_path, "cut", steps=3)
+    lines = (folder / LOG).read_bytes().splitlines(keepends=True)
+    (folder / LOG).write_bytes(b"".join(lines[:2]))
+    with pytest.raises(UserError, match="holds 2 observations but the checkpoint 3: restore"):
+        explore(folder, {"steps": 4}, resume=True, progress=False, tensorboard=False)
+    (folder / CHECKPOINT).unlink()
+    explore(folder, {"steps": 4}, resume=True, progress=False, tensorboard=False)
+    assert candidates(folder) == candidates(whole)
+
+
 def test_the_cli_reports_a_refused_checkpoint_on_one_line(tmp_path, capsys):
     folder = run(tmp_path, "run", steps=2)
     torch.save({"explorer": WritesAFile(tmp_path / "pwned.txt")}, folder / CHECKPOINT)

@@ -336,7 +336,9 @@ def _run(
     log_path = folder.path / "observations.jsonl"
     if len(log) < explorer.state.steps:
         raise UserError(
-            f"{log_path} holds {len(log)} observations but the checkpoint {explorer.state.steps}"
+            f"{log_path} holds {len(log)} observations but the checkpoint "
+            f"{explorer.state.steps}: restore the log, or delete checkpoint.pt to resume from "
+            f"the log's {len(log)} (the later steps are taken again)"
         )
     replay = [
         (record, _replayed(record, number, log_path, explorer.filter.model))
