@@ -335,7 +335,7 @@ def run_experiment2(
             address=address,
             gpus_per_run=gpus_per_run,
         )
-    corpus = load_sentences(sentences)
+    corpus = load_sentences(sentences, fallback=sentences is None)  # named: no replacement
     modalities = with_corpus(modalities, sentences)
     keys = [m.name for m, _ in map(parse_modality, modalities) if m.source == SENTENCE]
     teachers: list[Speaker] = []

@@ -31,6 +31,7 @@ from spcoae_torch.models.quadratic_forms import (
     mahalanobis,
     quadratic_form_features,
     quadratic_form_weights,
+    symmetric_positive_definite,
     triangular_inverse,
 )
 from spcoae_torch.rng import seeded_from, standard_normal
@@ -71,7 +72,7 @@ class GaussianPosition(Component):
             raise ValueError(f"{name}: kappa0 must be > 0, got {kappa0}")
         if not nu0 > dim - 1:
             raise ValueError(f"{name}: nu0 must be > D - 1 = {dim - 1}, got {nu0}")
-        if not torch.allclose(V0_t, V0_t.T) or torch.linalg.eigvalsh(V0_t).min() <= 0:
+        if not symmetric_positive_definite(V0_t):
             raise ValueError(f"{name}: V0 must be symmetric positive definite")
         self.dim = dim
         self.m0, self.kappa0, self.V0, self.nu0 = m0_t, float(kappa0), V0_t, float(nu0)
@@ -84,8 +85,8 @@ class GaussianPosition(Component):
         try:
             raw = np.asarray(value.cpu() if isinstance(value, Tensor) else value)
         except (TypeError, ValueError):  # e.g. rows of different lengths
-            raw = np.asarray(None)
-        if raw.dtype.kind not in "iuf":  # numbers only: not "1.5" (text), True (bool)
+            raw = None
+        if raw is None or raw.dtype.kind not in "iuf":  # numbers: not "1.5" (text), True (bool)
             raise ValueError(f"{self.name}: not a numeric position: {value!r}")
         array = raw.astype(float)
         if array.shape != (self.dim,):

@@ -10,6 +10,12 @@ import torch
 from torch import Tensor
 
 
+def symmetric_positive_definite(matrix: Tensor) -> bool:
+    """Whether ``matrix [D, D]`` is symmetric (to ``allclose``) and positive definite (its
+    smallest eigenvalue > 0): what a Normal-inverse-Wishart scale ``V0`` must be."""
+    return bool(torch.allclose(matrix, matrix.T)) and bool(torch.linalg.eigvalsh(matrix).min() > 0)
+
+
 def mahalanobis(tril: Tensor, loc: Tensor, x: Tensor, centre: Tensor | None = None) -> Tensor:
     """``‖L⁻¹ (x − μ)‖²`` for lower-triangular ``tril [*S, D, D]``, ``loc [*S, D]`` and
     ``x [*B, *S|1, D]`` broadcast against ``loc``: ``[*B, *S']`` (``S'`` the broadcast of ``S``

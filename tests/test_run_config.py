@@ -92,6 +92,7 @@ def test_bad_values_are_refused_naming_the_field(settings, message):
         ("hyper.V0=[[1, 0]]", "hyper.V0 must be 2 x 2"),
         ("hyper.V0=[[1, 0], [0, -1]]", "hyper.V0 must be symmetric positive definite"),
         ("hyper.V0=[[1, 2], [0, 1]]", "hyper.V0 must be symmetric positive definite"),
+        ("hyper.V0=[[1, 0], [0, 0]]", "hyper.V0 must be symmetric positive definite"),
         ("hyper.V0=[[1, 0], [0, nan]]", r"hyper.V0\[1\]\[1\] must be a finite number"),
         ("hyper.V0=[[1,0],[0,1", r"hyper.V0: '\[\[1,0\],\[0,1' is not a list"),
         ("hyper.m0=[nan, 0]", r"hyper.m0\[0\] must be a finite number"),

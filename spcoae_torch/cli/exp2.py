@@ -107,12 +107,11 @@ def run(args: argparse.Namespace) -> int:
     if args.stop_below is not None and not math.isfinite(args.stop_below):
         raise UserError(f"--stop-below must be a finite number, got {args.stop_below}")
     if args.sentences is not None:  # named: never replaced by the built-in sentences
-        from spcoae_torch.language.sentences import SentenceError, load_sentences
+        from spcoae_torch.language.sentences import corpus_file
 
-        try:
-            load_sentences(args.sentences, fallback=False)
-        except SentenceError as error:
-            raise UserError(f"--sentences: {error}") from None
+        where = corpus_file(args.sentences)
+        if not where.is_file():  # checked here too: before a Ray task starts
+            raise UserError(f"--sentences: the room-sentence corpus is not at {where}")
     options = dict(
         home=args.home,
         mode=args.mode,

@@ -378,7 +378,7 @@ class ConceptMap:
             xy = np.asarray(position, dtype=np.float64).reshape(-1)
         except (TypeError, ValueError):
             xy = np.empty(0)
-        if xy.shape != (2,) or not np.isfinite(xy).all() or isinstance(position, str):
+        if xy.shape != (2,) or not np.isfinite(xy).all():
             raise OffMapError(f"a position is two finite numbers (x, y), got {position!r}")
         if not self._frame.contains(xy):
             x0, x1, y0, y1 = self._bounds()

@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 import yaml
 
@@ -43,6 +42,7 @@ from spcoae_torch.engine.rejuvenation import (
 from spcoae_torch.envs import DEFAULT_CLEARANCE, DEFAULT_SPACING, MODES
 from spcoae_torch.errors import UserError
 from spcoae_torch.exploration.modalities import check_modalities
+from spcoae_torch.models.quadratic_forms import symmetric_positive_definite
 from spcoae_torch.planners import planner_spec, planners
 from spcoae_torch.settings import check_choices, option, option_flag
 
@@ -158,8 +158,7 @@ class HyperConfig:
         for i, row in enumerate(self.V0):
             for j, value in enumerate(row):
                 _number(value, f"hyper.V0[{i}][{j}]")
-        scale = np.asarray(self.V0, dtype=float)
-        if not np.allclose(scale, scale.T) or np.linalg.eigvalsh(scale).min() <= 0:
+        if not symmetric_positive_definite(torch.tensor(self.V0, dtype=torch.float64)):
             raise ValueError(f"hyper.V0 must be symmetric positive definite, got {self.V0}")
         _number(self.nu0, "hyper.nu0")
         if self.nu0 <= dim - 1:

@@ -152,6 +152,13 @@ def _caption(item: Any, k: int, room_type: str, source: str) -> Caption:
     return Caption(room_type, text, item.get("image_id"), item.get("id"))
 
 
+def corpus_file(root: str | Path | None = None) -> Path:
+    """The corpus's JSON file: ``root`` itself when it is one, else ``root/CORPUS_FILE``
+    (default root: ``$SPCOAE_SENTENCES`` or ``../shared/datasets/room_sentences``)."""
+    path = Path(root) if root is not None else room_sentences_root()
+    return path if path.suffix.lower() == ".json" else path / CORPUS_FILE
+
+
 def load_sentences(root: str | Path | None = None, *, fallback: bool = True) -> SentenceCorpus:
     """The room-sentence corpus.
 
@@ -165,8 +172,7 @@ def load_sentences(root: str | Path | None = None, *, fallback: bool = True) -> 
     Raises:
         SentenceError: the corpus is absent (without ``fallback``) or malformed.
     """
-    path = Path(root) if root is not None else room_sentences_root()
-    file = path if path.suffix.lower() == ".json" else path / CORPUS_FILE
+    file = corpus_file(root)
     if file.is_file():
         return SentenceCorpus.from_json(file)
     message = (

@@ -19,6 +19,7 @@ from spcoae_torch.envs import load_environment
 from spcoae_torch.experiments.exp2 import naming_words, run_experiment2, stopping_step
 from spcoae_torch.language.sentences import (
     CORPUS_FILE,
+    SentenceError,
     SentenceWarning,
     load_sentences,
     place_room_types,
@@ -126,3 +127,9 @@ def test_named_areas_follow_the_pmi_words(mini):
     top = {w for words in pmi.values() for w, _ in words}
     for area, is_named in named.items():
         assert is_named <= bool(top & naming_words(types[area]))
+
+
+def test_a_named_corpus_that_is_absent_is_an_error_not_the_built_in_sentences(tmp_path):
+    with pytest.raises(SentenceError, match="the room-sentence corpus is not at"):
+        run_experiment2(tmp_path / "run", sentences=tmp_path / "none.json", steps=1)
+    assert not (tmp_path / "run").exists()
